@@ -1,0 +1,59 @@
+//! The `dgrasp` command line: one subcommand per job.
+
+
+mod hand;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// dgrasp: dynamic grasp synthesis with a rapier simulation of the MANO hand.
+#[derive(Parser, Debug)]
+#[command(name = "dgrasp", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train a grasping policy with PPO (not built yet).
+    TrainGrasp(NotBuiltArgs),
+    /// Fine-tune a grasping policy with motion synthesis (not built yet).
+    TrainMotion(NotBuiltArgs),
+    /// Evaluate a policy or a baseline with the paper's metrics (not built yet).
+    Eval(NotBuiltArgs),
+    /// Hand descriptions: import a URDF, show a description, check FK against labels.
+    #[command(subcommand)]
+    Hand(hand::HandCommand),
+
+}
+
+/// Arguments of a subcommand that is not built yet (accepted and ignored).
+#[derive(clap::Args, Debug)]
+struct NotBuiltArgs {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    rest: Vec<String>,
+}
+
+/// Runs the command line; returns the process exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::TrainGrasp(_) => not_built("train-grasp"),
+        Command::TrainMotion(_) => not_built("train-motion"),
+        Command::Eval(_) => not_built("eval"),
+        Command::Hand(c) => hand::run(c),
+
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn not_built(name: &str) -> anyhow::Result<()> {
+    anyhow::bail!("`dgrasp {name}` is not built yet (see the issue tracker); nothing was run")
+}

@@ -1,0 +1,246 @@
+//! Grasp labels: one type for every subcommand, loaded from the reference release's npz files
+//! (schema chosen by content).
+
+use crate::data::npz::{Npz, NpzError};
+use crate::data::objects::{dexycb_object, CollisionKind};
+use std::path::Path;
+
+/// Number of hand coordinates in a label.
+pub const NUM_QPOS: usize = 51;
+/// Number of keypoints in a label.
+pub const NUM_KEYPOINTS: usize = 21;
+/// Number of contact links in a label.
+pub const NUM_CONTACT_LINKS: usize = 16;
+
+/// A 6D pose: position (m) and unit quaternion (w, x, y, z), world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose7 {
+    /// Position (m).
+    pub position: [f64; 3],
+    /// Orientation (w, x, y, z).
+    pub quaternion: [f64; 4],
+}
+
+impl Pose7 {
+    fn from_row(r: &[f64]) -> Self {
+        Self {
+            position: [r[0], r[1], r[2]],
+            quaternion: [r[3], r[4], r[5], r[6]],
+        }
+    }
+}
+
+/// The object a label refers to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelObject {
+    /// 1-based DexYCB object id.
+    pub id: u32,
+    /// Object name (mesh folder), from the catalogue.
+    pub name: String,
+    /// Mass (kg), from the label.
+    pub mass: f64,
+    /// Collision geometry kind, from the label.
+    pub collision: CollisionKind,
+    /// Primitive dims (m), from the label.
+    pub dims: [f64; 3],
+}
+
+/// Which file schema a label came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelSource {
+    /// DexYCB motion capture (`dexycb_*_labels.npz`, "MC").
+    MotionCapture,
+    /// Synthesised or image-based (`dexycb_grasptta_*.npz`, HO3D-style; "SYN"/"IMG").
+    Synthesised,
+}
+
+/// One static grasp label with its episode's initial state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraspLabel {
+    /// Hand configuration at the grasp, world frame (51: wrist translation m, wrist Euler XYZ
+    /// rad, 45 finger Euler angles rad).
+    pub grasp_qpos: Vec<f64>,
+    /// Object pose at the grasp, world frame.
+    pub object_grasp_pose: Pose7,
+    /// The 21 keypoints at the grasp, world frame (m).
+    pub keypoints_world: Vec<[f64; 3]>,
+    /// The 21 keypoints at the grasp in the object frame: R_objᵀ (p − t_obj) (m).
+    pub keypoints_object: Vec<[f64; 3]>,
+    /// Which of the 16 contact links should touch the object.
+    pub target_contacts: Vec<bool>,
+    /// Initial hand configuration of the episode, world frame (51).
+    pub initial_qpos: Vec<f64>,
+    /// Initial object pose (resting on the table), world frame.
+    pub object_initial_pose: Pose7,
+    /// The object.
+    pub object: LabelObject,
+    /// The schema the label came from.
+    pub source: LabelSource,
+}
+
+/// A set of labels from one file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelSet {
+    /// The file.
+    pub file: String,
+    /// Labels in file order.
+    pub labels: Vec<GraspLabel>,
+}
+
+fn field_err(file: &str, field: &str, message: String) -> NpzError {
+    NpzError {
+        file: file.to_string(),
+        field: field.to_string(),
+        message,
+    }
+}
+
+impl LabelSet {
+    /// Loads a label file; the schema is recognised from its arrays.
+    pub fn load(path: &Path) -> Result<Self, NpzError> {
+        let npz = Npz::read(path)?;
+        Self::from_npz(&npz)
+    }
+
+    /// Builds labels from an npz archive of either schema.
+    pub fn from_npz(npz: &Npz) -> Result<Self, NpzError> {
+        if npz.arrays.contains_key("final_ee") {
+            Self::from_motion_capture(npz)
+        } else if npz.arrays.contains_key("final_wpos") {
+            Self::from_synthesised(npz)
+        } else {
+            Err(field_err(
+                &npz.file,
+                "archive",
+                format!(
+                    "not a label file: expected 'final_ee' (DexYCB schema) or 'final_wpos' (synthesised schema), found {:?}",
+                    npz.arrays.keys().collect::<Vec<_>>()
+                ),
+            ))
+        }
+    }
+
+    fn from_motion_capture(npz: &Npz) -> Result<Self, NpzError> {
+        let n = npz.get("final_qpos")?.rows();
+        let qpos = npz.get_shaped("final_qpos", n, NUM_QPOS)?;
+        let ee = npz.get_shaped("final_ee", n, NUM_KEYPOINTS * 3)?;
+        let obj = npz.get_shaped("final_obj_pos", n, 7)?;
+        let contacts = npz.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;
+        let reset = npz.get_shaped("qpos_reset", n, NUM_QPOS)?;
+        let obj_reset = npz.get_shaped("obj_pose_reset", n, 7)?;
+        let mass = npz.get_shaped("obj_w_stacked", n, 1)?;
+        let dims = npz.get_shaped("obj_dim_stacked", n, 3)?;
+        let kind = npz.get_shaped("obj_type_stacked", n, 1)?;
+        let ids = npz.get_shaped("label_object_id", n, 1)?;
+        let mut labels = Vec::with_capacity(n);
+        for i in 0..n {
+            let object_grasp_pose = Pose7::from_row(obj.row(i));
+            let keypoints_world = triples(ee.row(i));
+            labels.push(GraspLabel {
+                grasp_qpos: qpos.row(i).to_vec(),
+                keypoints_object: to_object_frame(&keypoints_world, &object_grasp_pose),
+                keypoints_world,
+                object_grasp_pose,
+                target_contacts: contacts.row(i).iter().map(|&c| c > 0.5).collect(),
+                initial_qpos: reset.row(i).to_vec(),
+                object_initial_pose: Pose7::from_row(obj_reset.row(i)),
+                object: label_object(&npz.file, i, ids.row(i)[0], mass.row(i)[0], kind.row(i)[0], dims.row(i))?,
+                source: LabelSource::MotionCapture,
+            });
+        }
+        Ok(Self {
+            file: npz.file.clone(),
+            labels,
+        })
+    }
+
+    fn from_synthesised(npz: &Npz) -> Result<Self, NpzError> {
+        let n = npz.get("final_qpos")?.rows();
+        let qpos = npz.get_shaped("final_qpos", n, NUM_QPOS)?;
+        let wpos = npz.get_shaped("final_wpos", n, NUM_KEYPOINTS * 3)?;
+        let obj = npz.get_shaped("final_obj", n, 7)?;
+        let contacts = npz.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;
+        let mass = npz.get_shaped("obj_w", n, 1)?;
+        let dims = npz.get_shaped("obj_dim", n, 3)?;
+        let kind = npz.get_shaped("obj_type", n, 1)?;
+        let ids = npz.get_shaped("label_object_id", n, 1)?;
+        let mut labels = Vec::with_capacity(n);
+        for i in 0..n {
+            let object = label_object(&npz.file, i, ids.row(i)[0], mass.row(i)[0], kind.row(i)[0], dims.row(i))?;
+            let offset = dexycb_object(object.id).expect("checked by label_object").synth_offset;
+            let mut grasp_qpos = qpos.row(i).to_vec();
+            for k in 0..3 {
+                grasp_qpos[k] += offset[k];
+            }
+            let mut object_grasp_pose = Pose7::from_row(obj.row(i));
+            for k in 0..3 {
+                object_grasp_pose.position[k] += offset[k];
+            }
+            let keypoints_world: Vec<[f64; 3]> = triples(wpos.row(i))
+                .into_iter()
+                .map(|p| [p[0] + offset[0], p[1] + offset[1], p[2] + offset[2]])
+                .collect();
+            // The reference starts the hand at the grasp pose moved back along the
+            // object-to-wrist direction: qpos_reset[0:3] = q[0:3] − (t_obj − q[0:3]).
+            let mut initial_qpos = grasp_qpos.clone();
+            for k in 0..3 {
+                initial_qpos[k] = grasp_qpos[k] - (object_grasp_pose.position[k] - grasp_qpos[k]);
+            }
+            labels.push(GraspLabel {
+                keypoints_object: to_object_frame(&keypoints_world, &object_grasp_pose),
+                keypoints_world,
+                grasp_qpos,
+                object_initial_pose: object_grasp_pose,
+                object_grasp_pose,
+                target_contacts: contacts.row(i).iter().map(|&c| c > 0.5).collect(),
+                initial_qpos,
+                object,
+                source: LabelSource::Synthesised,
+            });
+        }
+        Ok(Self {
+            file: npz.file.clone(),
+            labels,
+        })
+    }
+
+    /// Distinct object ids in the set, ascending.
+    pub fn object_ids(&self) -> Vec<u32> {
+        let mut ids: Vec<u32> = self.labels.iter().map(|l| l.object.id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    }
+}
+
+fn label_object(file: &str, row: usize, id: f64, mass: f64, kind: f64, dims: &[f64]) -> Result<LabelObject, NpzError> {
+    let info = dexycb_object(id as u32).filter(|_| id.fract() == 0.0 && id >= 1.0).ok_or_else(|| {
+        field_err(file, &format!("label_object_id[{row}]"), format!("unknown object id {id}: expected 1..=21"))
+    })?;
+    let collision = CollisionKind::from_code(kind as i64).ok_or_else(|| {
+        field_err(file, &format!("obj_type[{row}]"), format!("unknown collision kind {kind}: expected 0..=3"))
+    })?;
+    Ok(LabelObject {
+        id: info.id,
+        name: info.name,
+        mass,
+        collision,
+        dims: [dims[0], dims[1], dims[2]],
+    })
+}
+
+fn triples(row: &[f64]) -> Vec<[f64; 3]> {
+    row.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+fn to_object_frame(points: &[[f64; 3]], pose: &Pose7) -> Vec<[f64; 3]> {
+    let rot = crate::sim::rotation::quat_from_wxyz(pose.quaternion);
+    let t = nalgebra::Vector3::from(pose.position);
+    points
+        .iter()
+        .map(|p| {
+            let r = rot.inverse_transform_vector(&(nalgebra::Vector3::from(*p) - t));
+            [r.x, r.y, r.z]
+        })
+        .collect()
+}

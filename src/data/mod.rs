@@ -1,0 +1,16 @@
+//! Data the pipeline reads: grasp labels, object catalogue, meshes, motion targets.
+
+pub mod labels;
+pub mod npz;
+pub mod objects;
+
+use std::path::PathBuf;
+
+/// The reference data directory: `DGRASP_DATA` if set, else `../shared/data` when it exists.
+pub fn default_data_dir() -> Option<PathBuf> {
+    if let Some(d) = std::env::var_os("DGRASP_DATA") {
+        return Some(PathBuf::from(d));
+    }
+    let fallback = PathBuf::from("../shared/data");
+    fallback.is_dir().then_some(fallback)
+}

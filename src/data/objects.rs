@@ -1,0 +1,105 @@
+//! The DexYCB object catalogue (the project's own table, `assets/objects/dexycb_objects.csv`).
+
+use serde::{Deserialize, Serialize};
+
+/// Collision geometry kind of a catalogue object (the reference's `obj_type` codes 0–3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionKind {
+    /// 0: primitive cylinder (radius, height) along the object z axis.
+    Cylinder,
+    /// 1: primitive box (x, y, z size).
+    Box,
+    /// 2: decimated mesh `ycb/<name>/textured_meshlab_quart.obj`.
+    Mesh,
+    /// 3: primitive-aligned mesh `ycb/<name>/mesh_aligned.obj`.
+    AlignedMesh,
+}
+
+impl CollisionKind {
+    /// From the reference's integer code.
+    pub fn from_code(code: i64) -> Option<Self> {
+        match code {
+            0 => Some(Self::Cylinder),
+            1 => Some(Self::Box),
+            2 => Some(Self::Mesh),
+            3 => Some(Self::AlignedMesh),
+            _ => None,
+        }
+    }
+
+    /// The mesh file (inside `ycb/<name>/`) used for simulation, if any.
+    pub fn mesh_file(self) -> Option<&'static str> {
+        match self {
+            Self::Mesh => Some("textured_meshlab_quart.obj"),
+            Self::AlignedMesh => Some("mesh_aligned.obj"),
+            _ => None,
+        }
+    }
+}
+
+/// One catalogue object.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObjectInfo {
+    /// 1-based DexYCB object id.
+    pub id: u32,
+    /// YCB name, also the mesh folder name (e.g. `005_tomato_soup_can`).
+    pub name: String,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Collision geometry kind.
+    pub collision: CollisionKind,
+    /// Primitive dimensions (m): cylinder (radius, height, 0), box (x, y, z size).
+    pub dims: [f64; 3],
+    /// World-frame offset (m) added to synthesised labels' positions.
+    pub synth_offset: [f64; 3],
+}
+
+const CATALOGUE_CSV: &str = include_str!("../../assets/objects/dexycb_objects.csv");
+
+/// The 21 DexYCB objects, by id order.
+pub fn dexycb_catalogue() -> Vec<ObjectInfo> {
+    let mut out = Vec::new();
+    for line in CATALOGUE_CSV.lines() {
+        if line.starts_with('#') || line.starts_with("id,") || line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| f[i].parse::<f64>().expect("catalogue numbers are valid");
+        let collision = match f[3] {
+            "cylinder" => CollisionKind::Cylinder,
+            "box" => CollisionKind::Box,
+            "mesh" => CollisionKind::Mesh,
+            "aligned_mesh" => CollisionKind::AlignedMesh,
+            other => panic!("catalogue: unknown collision kind {other}"),
+        };
+        out.push(ObjectInfo {
+            id: f[0].parse().expect("catalogue id"),
+            name: f[1].to_string(),
+            mass: num(2),
+            collision,
+            dims: [num(4), num(5), num(6)],
+            synth_offset: [num(7), num(8), num(9)],
+        });
+    }
+    out
+}
+
+/// The catalogue object with a 1-based id.
+pub fn dexycb_object(id: u32) -> Option<ObjectInfo> {
+    dexycb_catalogue().into_iter().find(|o| o.id == id)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn catalogue_has_21_objects() {
+        let c = dexycb_catalogue();
+        assert_eq!(c.len(), 21);
+        assert_eq!(c[3].name, "005_tomato_soup_can");
+        assert_eq!(c[3].collision, CollisionKind::Cylinder);
+        assert!((c[1].mass - 0.453).abs() < 1e-12);
+    }
+}

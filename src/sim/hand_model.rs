@@ -1,0 +1,327 @@
+//! The hand description: a kinematic tree of links and joints (URDF-like), plus the D-Grasp
+//! annotations that a URDF does not carry (keypoint frames and contact links).
+//!
+//! Units: metres, kilograms, radians; every `origin` is the child frame in the parent frame.
+//! The built-in MANO mean-shape hand is `assets/hands/mano_mean.json` ([`HandModel::builtin_mano`]);
+//! [`crate::sim::urdf`] builds the same structure from a URDF file.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A rigid transform written as translation (m) and URDF fixed-axis roll-pitch-yaw (rad).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Origin {
+    /// Translation in the parent frame (m).
+    pub xyz: [f64; 3],
+    /// Rotation as fixed-axis roll, pitch, yaw (rad): `Rz(yaw)·Ry(pitch)·Rx(roll)`.
+    pub rpy: [f64; 3],
+}
+
+/// Mass properties of one link, in the link frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Inertial {
+    /// Mass (kg).
+    pub mass: f64,
+    /// Centre-of-mass frame in the link frame.
+    pub origin: Origin,
+    /// Inertia about the centre of mass in the centre-of-mass frame (kg·m²): ixx, ixy, ixz, iyy, iyz, izz.
+    pub inertia: [f64; 6],
+}
+
+/// A collision or visual shape, in its own frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Shape {
+    /// Box with full side lengths (m).
+    Box { size: [f64; 3] },
+    /// Capsule along the local z axis: `length` of the cylindrical part and `radius` (m).
+    Capsule { radius: f64, length: f64 },
+    /// Cylinder along the local z axis (m).
+    Cylinder { radius: f64, length: f64 },
+    /// Sphere (m).
+    Sphere { radius: f64 },
+    /// Triangle mesh file, relative to the description file's folder, with a per-axis scale.
+    Mesh { file: String, scale: [f64; 3] },
+}
+
+/// One collision shape of a link.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Collision {
+    /// Shape frame in the link frame.
+    pub origin: Origin,
+    /// The shape.
+    pub shape: Shape,
+}
+
+/// A rigid link of the tree.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Link {
+    /// Unique link name.
+    pub name: String,
+    /// Mass properties; `None` is a massless link.
+    #[serde(default)]
+    pub inertial: Option<Inertial>,
+    /// Collision shapes (may be empty).
+    #[serde(default)]
+    pub collisions: Vec<Collision>,
+    /// Visual shapes (meshes for rendering and interpenetration), may be empty.
+    #[serde(default)]
+    pub visuals: Vec<Collision>,
+}
+
+/// Joint type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointKind {
+    /// Rigid attachment.
+    Fixed,
+    /// Rotation about `axis` (rad).
+    Revolute,
+    /// Translation along `axis` (m).
+    Prismatic,
+}
+
+/// A joint connecting a parent link to a child link.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Joint {
+    /// Unique joint name.
+    pub name: String,
+    /// Joint type.
+    pub kind: JointKind,
+    /// Parent link name.
+    pub parent: String,
+    /// Child link name.
+    pub child: String,
+    /// Joint frame in the parent link frame (the child link frame at q = 0).
+    pub origin: Origin,
+    /// Unit axis in the joint frame (ignored for fixed joints).
+    #[serde(default)]
+    pub axis: [f64; 3],
+    /// Lower and upper position limits (rad or m); ignored for fixed joints.
+    #[serde(default)]
+    pub limits: [f64; 2],
+    /// Passive viscous damping from the description (N·m·s/rad or N·s/m).
+    #[serde(default)]
+    pub damping: f64,
+    /// Effort limit (N·m or N).
+    #[serde(default)]
+    pub effort: f64,
+}
+
+/// A named keypoint: the origin of a frame (a link frame, or a joint's child frame).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Keypoint {
+    /// Keypoint name (e.g. `WRJ0rz`, `FFTip`).
+    pub name: String,
+    /// The link whose frame origin is the keypoint.
+    pub link: String,
+}
+
+/// A contact link of the D-Grasp task: the link whose collision shapes count as that hand part.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactLink {
+    /// Task name of the part (e.g. `palm`, `ff_proximal`).
+    pub name: String,
+    /// The link carrying that part's collision shapes.
+    pub link: String,
+}
+
+/// A whole hand: kinematic tree, its coordinate order, keypoints and contact links.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HandModel {
+    /// Model name.
+    pub name: String,
+    /// Links, in description order.
+    pub links: Vec<Link>,
+    /// Joints, in description order. Movable joints in this order define the coordinates q.
+    pub joints: Vec<Joint>,
+    /// Keypoint frames in output order (21 for MANO).
+    pub keypoints: Vec<Keypoint>,
+    /// Contact links in output order (16 for MANO).
+    pub contact_links: Vec<ContactLink>,
+}
+
+/// An error in a hand description, naming the file and the element.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {element}: {message}")]
+pub struct HandModelError {
+    /// The description file.
+    pub file: String,
+    /// The element at fault (link, joint, keypoint …).
+    pub element: String,
+    /// What was expected.
+    pub message: String,
+}
+
+impl HandModelError {
+    /// Builds an error for `file`, naming `element`.
+    pub fn new(file: &str, element: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            file: file.to_string(),
+            element: element.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The built-in MANO mean-shape description, embedded at compile time.
+const BUILTIN_MANO_JSON: &str = include_str!("../../assets/hands/mano_mean.json");
+
+impl HandModel {
+    /// The project's built-in MANO mean-shape hand (51 DoF, capsule/box colliders).
+    pub fn builtin_mano() -> Self {
+        let model: HandModel =
+            serde_json::from_str(BUILTIN_MANO_JSON).expect("built-in hand description is valid JSON");
+        model
+            .validate("assets/hands/mano_mean.json")
+            .expect("built-in hand description is valid");
+        model
+    }
+
+    /// Reads a JSON hand description (the built-in format) and validates it.
+    pub fn from_json_file(path: &Path) -> Result<Self, HandModelError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| HandModelError::new(&file, "file", format!("cannot read: {e}")))?;
+        let model: HandModel = serde_json::from_str(&text).map_err(|e| {
+            HandModelError::new(&file, format!("line {}", e.line()), e.to_string())
+        })?;
+        model.validate(&file)?;
+        Ok(model)
+    }
+
+    /// Index of a link by name.
+    pub fn link_index(&self, name: &str) -> Option<usize> {
+        self.links.iter().position(|l| l.name == name)
+    }
+
+    /// Indices of the movable joints, in coordinate order (one coordinate each).
+    pub fn dof_joints(&self) -> Vec<usize> {
+        (0..self.joints.len())
+            .filter(|&j| self.joints[j].kind != JointKind::Fixed)
+            .collect()
+    }
+
+    /// Number of coordinates (51 for MANO).
+    pub fn num_dofs(&self) -> usize {
+        self.dof_joints().len()
+    }
+
+    /// Lower and upper limits of every coordinate, in coordinate order.
+    pub fn dof_limits(&self) -> Vec<[f64; 2]> {
+        self.dof_joints().iter().map(|&j| self.joints[j].limits).collect()
+    }
+
+    /// The root link: the one link that is no joint's child.
+    pub fn root_link(&self) -> usize {
+        (0..self.links.len())
+            .find(|&l| !self.joints.iter().any(|j| j.child == self.links[l].name))
+            .expect("validated model has a root")
+    }
+
+    /// Checks that the tree is well formed: unique names, every joint's links exist, exactly one
+    /// root, no link with two parents, joints listed parent-before-child, unit axes, ordered
+    /// limits, finite numbers, keypoints and contact links naming existing links.
+    pub fn validate(&self, file: &str) -> Result<(), HandModelError> {
+        use std::collections::HashSet;
+        let mut names = HashSet::new();
+        for l in &self.links {
+            if !names.insert(l.name.as_str()) {
+                return Err(HandModelError::new(file, format!("link '{}'", l.name), "duplicate link name"));
+            }
+            if let Some(i) = &l.inertial {
+                if !(i.mass.is_finite() && i.mass >= 0.0) {
+                    return Err(HandModelError::new(
+                        file,
+                        format!("link '{}' inertial mass", l.name),
+                        format!("expected a finite mass ≥ 0, got {}", i.mass),
+                    ));
+                }
+            }
+            for c in l.collisions.iter().chain(&l.visuals) {
+                check_shape(file, &l.name, &c.shape)?;
+            }
+        }
+        let mut children = HashSet::new();
+        let mut seen_links: HashSet<&str> = HashSet::new();
+        let mut joint_names = HashSet::new();
+        let root_candidates: Vec<&str> = self
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|n| !self.joints.iter().any(|j| j.child == *n))
+            .collect();
+        if root_candidates.len() != 1 {
+            return Err(HandModelError::new(
+                file,
+                "robot",
+                format!("expected exactly one root link, found {:?}", root_candidates),
+            ));
+        }
+        seen_links.insert(root_candidates[0]);
+        for j in &self.joints {
+            let el = format!("joint '{}'", j.name);
+            if !joint_names.insert(j.name.as_str()) {
+                return Err(HandModelError::new(file, el, "duplicate joint name"));
+            }
+            if !names.contains(j.parent.as_str()) {
+                return Err(HandModelError::new(file, el, format!("parent link '{}' does not exist", j.parent)));
+            }
+            if !names.contains(j.child.as_str()) {
+                return Err(HandModelError::new(file, el, format!("child link '{}' does not exist", j.child)));
+            }
+            if !children.insert(j.child.as_str()) {
+                return Err(HandModelError::new(file, el, format!("link '{}' has two parents", j.child)));
+            }
+            if !seen_links.contains(j.parent.as_str()) {
+                return Err(HandModelError::new(
+                    file,
+                    el,
+                    format!("parent link '{}' is not reached from the root before this joint (joints must be listed parent first)", j.parent),
+                ));
+            }
+            seen_links.insert(j.child.as_str());
+            let finite = j.origin.xyz.iter().chain(&j.origin.rpy).chain(&j.axis).chain(&j.limits).all(|v| v.is_finite());
+            if !finite {
+                return Err(HandModelError::new(file, el, "non-finite number in origin, axis or limits"));
+            }
+            if j.kind != JointKind::Fixed {
+                let n = (j.axis[0].powi(2) + j.axis[1].powi(2) + j.axis[2].powi(2)).sqrt();
+                if (n - 1.0).abs() > 1e-6 {
+                    return Err(HandModelError::new(file, format!("{el} axis"), format!("expected a unit axis, got {:?}", j.axis)));
+                }
+                if j.limits[0] > j.limits[1] {
+                    return Err(HandModelError::new(file, format!("{el} limits"), format!("lower {} > upper {}", j.limits[0], j.limits[1])));
+                }
+            }
+        }
+        for k in &self.keypoints {
+            if !names.contains(k.link.as_str()) {
+                return Err(HandModelError::new(file, format!("keypoint '{}'", k.name), format!("link '{}' does not exist", k.link)));
+            }
+        }
+        for c in &self.contact_links {
+            if !names.contains(c.link.as_str()) {
+                return Err(HandModelError::new(file, format!("contact link '{}'", c.name), format!("link '{}' does not exist", c.link)));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check_shape(file: &str, link: &str, shape: &Shape) -> Result<(), HandModelError> {
+    let el = format!("link '{link}' shape");
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    let ok = match shape {
+        Shape::Box { size } => size.iter().all(|&s| positive(s)),
+        Shape::Capsule { radius, length } => positive(*radius) && length.is_finite() && *length >= 0.0,
+        Shape::Cylinder { radius, length } => positive(*radius) && positive(*length),
+        Shape::Sphere { radius } => positive(*radius),
+        Shape::Mesh { file: f, scale } => !f.is_empty() && scale.iter().all(|&s| positive(s)),
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(HandModelError::new(file, el, format!("expected positive finite dimensions, got {shape:?}")))
+    }
+}

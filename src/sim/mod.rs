@@ -1,0 +1,11 @@
+//! Physics only: the hand description and its kinematics, the rapier world (hand, table, object),
+//! PD control and contacts. Knows nothing about reinforcement learning.
+
+pub mod articulation;
+pub mod convert;
+pub mod hand_model;
+pub mod kinematics;
+pub mod object;
+pub mod rotation;
+pub mod urdf;
+pub mod world;

@@ -1,0 +1,665 @@
+//! The physics world of one environment: the hand, the reference's table, the ground, and one
+//! object, stepped by rapier with PD control on all hand coordinates.
+//!
+//! Frames and units: world frame z up (m, rad, kg, s). Hand coordinates q are the model's (51 for
+//! MANO, data README order), relative to the hand base, which sits at the episode's initial
+//! wrist pose (as in the reference). Object poses are world-frame position + unit quaternion.
+
+use crate::sim::articulation::{build_hand, HandArticulation, HandMaterial, GROUP_HAND, GROUP_OBJECT, GROUP_STATIC};
+use crate::sim::convert::{glam_from_vec, iso_from_pose, pose_from_iso, vec_from_glam};
+use crate::sim::hand_model::HandModel;
+use crate::sim::object::{ObjectInertia, ObjectSpec};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rapier3d::prelude::*;
+use std::collections::HashMap;
+
+/// The reference table: a static box 2 × 1 × 0.5 m centred at (1.25, 0, 0.25).
+pub const TABLE_CENTER: [f64; 3] = [1.25, 0.0, 0.25];
+/// Half extents of the reference table (m).
+pub const TABLE_HALF_EXTENTS: [f64; 3] = [1.0, 0.5, 0.25];
+/// Height of the table top (m).
+pub const TABLE_TOP_Z: f64 = 0.5;
+/// Where a lowered table goes: far below the ground, out of reach.
+const LOWERED_TABLE_Z: f64 = -10.0;
+
+/// PD gains: τ = kp (q_ref − q) − kd q̇, per coordinate group.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PdGains {
+    /// Wrist translation stiffness (N/m).
+    pub kp_translation: f64,
+    /// Wrist translation damping (N·s/m).
+    pub kd_translation: f64,
+    /// Rotation stiffness, wrist and fingers (N·m/rad).
+    pub kp_rotation: f64,
+    /// Rotation damping, wrist and fingers (N·m·s/rad).
+    pub kd_rotation: f64,
+}
+
+impl PdGains {
+    /// The reference's training gains: kp 50 / kd 0.1 (translation), kp 50 / kd 0.2 (rotations).
+    pub const REFERENCE: PdGains = PdGains {
+        kp_translation: 50.0,
+        kd_translation: 0.1,
+        kp_rotation: 50.0,
+        kd_rotation: 0.2,
+    };
+}
+
+/// Simulation settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SimConfig {
+    /// Physics step (s).
+    pub dt: f64,
+    /// Physics steps per control step.
+    pub substeps: usize,
+    /// rapier solver iterations per physics step.
+    pub solver_iterations: usize,
+    /// rapier internal PGS passes per solver iteration.
+    pub internal_pgs_iterations: usize,
+    /// PD gains at reset.
+    pub gains: PdGains,
+    /// Friction coefficient of every collider (reference: 0.8).
+    pub friction: f64,
+    /// Restitution of every collider (reference: 0).
+    pub restitution: f64,
+    /// Whether the description's joint `<dynamics damping>` is added to the PD damping.
+    pub passive_damping: bool,
+    /// Object inertia model.
+    pub object_inertia: ObjectInertia,
+    /// Gravity along −z (m/s²).
+    pub gravity: f64,
+    /// A contact point counts as touching when its signed distance is at most this (m).
+    pub touch_distance: f64,
+}
+
+impl Default for SimConfig {
+    /// The reference's settings: dt 0.00222 s × 13 substeps (control step ≈ 0.03 s).
+    fn default() -> Self {
+        Self {
+            dt: 0.00222,
+            substeps: 13,
+            solver_iterations: 4,
+            internal_pgs_iterations: 1,
+            gains: PdGains::REFERENCE,
+            friction: 0.8,
+            restitution: 0.0,
+            passive_damping: true,
+            object_inertia: ObjectInertia::Identity,
+            gravity: 9.81,
+            touch_distance: 1e-3,
+        }
+    }
+}
+
+/// Hand state in model coordinates (base-relative, m and rad; velocities m/s and rad/s).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandState {
+    /// Coordinates q.
+    pub q: Vec<f64>,
+    /// Coordinate velocities q̇.
+    pub qd: Vec<f64>,
+}
+
+/// Object state in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectState {
+    /// Position (m).
+    pub position: [f64; 3],
+    /// Orientation quaternion (w, x, y, z).
+    pub quaternion: [f64; 4],
+    /// Linear velocity (m/s).
+    pub linvel: [f64; 3],
+    /// Angular velocity (rad/s).
+    pub angvel: [f64; 3],
+}
+
+impl ObjectState {
+    /// An object at rest at `position` with orientation `quaternion` (w, x, y, z).
+    pub fn at_rest(position: [f64; 3], quaternion: [f64; 4]) -> Self {
+        Self {
+            position,
+            quaternion,
+            linvel: [0.0; 3],
+            angvel: [0.0; 3],
+        }
+    }
+}
+
+/// Per contact link: contact with the object during the last physics step.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ContactReport {
+    /// Whether each contact link touches the object.
+    pub touching: Vec<bool>,
+    /// Norm of the total contact impulse (normal and friction) on each contact link (N·s).
+    pub impulse: Vec<f64>,
+    /// Whether the object touches the table (or the ground).
+    pub object_touches_table: bool,
+}
+
+/// A problem that stops a step or a reset.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SimError {
+    /// A non-finite input value.
+    #[error("non-finite {what} at coordinate {index} ({value})")]
+    NonFiniteInput {
+        /// Which input (target, state, feed-forward …).
+        what: &'static str,
+        /// Coordinate index.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// An input vector of the wrong length.
+    #[error("{what}: expected {expected} values, got {got}")]
+    WrongLength {
+        /// Which input.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// The simulation produced a non-finite state; the caller should reset.
+    #[error("the simulation state became non-finite ({0})")]
+    NonFiniteState(&'static str),
+    /// An operation that needs an object, without one.
+    #[error("no object in the world")]
+    NoObject,
+}
+
+/// All rapier state of one world; cloned to reset exactly.
+#[derive(Clone)]
+struct PhysicsState {
+    islands: IslandManager,
+    broad_phase: DefaultBroadPhase,
+    narrow_phase: NarrowPhase,
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    soft_bodies: SoftBodySet,
+}
+
+/// Handles of the object in the world.
+#[derive(Clone, Copy, Debug)]
+struct ObjectHandles {
+    body: RigidBodyHandle,
+    collider: ColliderHandle,
+}
+
+/// One simulated environment: hand, table, ground and (optionally) one object.
+pub struct HandWorld {
+    config: SimConfig,
+    params: IntegrationParameters,
+    pipeline: PhysicsPipeline,
+    ccd: CCDSolver,
+    state: PhysicsState,
+    pristine: PhysicsState,
+    hand: HandArticulation,
+    mb: MultibodyIndex,
+    table: RigidBodyHandle,
+    static_colliders: Vec<ColliderHandle>,
+    object: Option<ObjectHandles>,
+    collider_part: HashMap<ColliderHandle, usize>,
+    targets: Vec<f64>,
+    feedforward: Vec<f64>,
+    gains: PdGains,
+    contacts: ContactReport,
+    num_dofs: usize,
+}
+
+impl HandWorld {
+    /// Builds the world: the hand (base at the origin until [`Self::reset`]), table, ground.
+    pub fn new(model: &HandModel, config: SimConfig) -> Self {
+        let mut st = PhysicsState {
+            islands: IslandManager::new(),
+            broad_phase: DefaultBroadPhase::default(),
+            narrow_phase: NarrowPhase::new(),
+            bodies: RigidBodySet::new(),
+            colliders: ColliderSet::new(),
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints: MultibodyJointSet::new(),
+            soft_bodies: SoftBodySet::new(),
+        };
+        let material = HandMaterial {
+            friction: config.friction as f32,
+            restitution: config.restitution as f32,
+        };
+        let hand = build_hand(
+            model,
+            &Isometry3::identity(),
+            material,
+            &mut st.bodies,
+            &mut st.colliders,
+            &mut st.multibody_joints,
+        );
+        let mb = st
+            .multibody_joints
+            .rigid_body_link(hand.base)
+            .expect("hand base is a multibody root")
+            .multibody;
+
+        let static_groups = InteractionGroups::new(GROUP_STATIC, GROUP_HAND | GROUP_OBJECT, InteractionTestMode::And);
+        let table = st.bodies.insert(
+            RigidBodyBuilder::fixed()
+                .translation(Vector::new(TABLE_CENTER[0] as f32, TABLE_CENTER[1] as f32, TABLE_CENTER[2] as f32))
+                .build(),
+        );
+        let table_collider = st.colliders.insert_with_parent(
+            ColliderBuilder::cuboid(
+                TABLE_HALF_EXTENTS[0] as f32,
+                TABLE_HALF_EXTENTS[1] as f32,
+                TABLE_HALF_EXTENTS[2] as f32,
+            )
+            .friction(config.friction as f32)
+            .restitution(config.restitution as f32)
+            .collision_groups(static_groups)
+            .build(),
+            table,
+            &mut st.bodies,
+        );
+        // The reference world also has a ground plane at z = 0.
+        let ground = st.bodies.insert(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.5)).build());
+        let ground_collider = st.colliders.insert_with_parent(
+            ColliderBuilder::cuboid(50.0, 50.0, 0.5)
+                .friction(config.friction as f32)
+                .restitution(config.restitution as f32)
+                .collision_groups(static_groups)
+                .build(),
+            ground,
+            &mut st.bodies,
+        );
+
+        let mut collider_part = HashMap::new();
+        for (part, cols) in hand.contact_colliders.iter().enumerate() {
+            for c in cols {
+                collider_part.insert(*c, part);
+            }
+        }
+        let num_dofs = hand.dofs.len();
+        let n_parts = hand.contact_colliders.len();
+        let mut params = IntegrationParameters::default();
+        apply_params(&mut params, &config);
+        let mut world = Self {
+            gains: config.gains,
+            config,
+            params,
+            pipeline: PhysicsPipeline::new(),
+            ccd: CCDSolver::new(),
+            pristine: st.clone(),
+            state: st,
+            hand,
+            mb,
+            table,
+            static_colliders: vec![table_collider, ground_collider],
+            object: None,
+            collider_part,
+            targets: vec![0.0; num_dofs],
+            feedforward: vec![0.0; num_dofs],
+            contacts: ContactReport {
+                touching: vec![false; n_parts],
+                impulse: vec![0.0; n_parts],
+                object_touches_table: false,
+            },
+            num_dofs,
+        };
+        world.finish_kinematics();
+        world.pristine = world.state.clone();
+        world
+    }
+
+    /// The simulation settings.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Number of hand coordinates.
+    pub fn num_dofs(&self) -> usize {
+        self.num_dofs
+    }
+
+    /// Replaces the object (or removes it with `None`) without rebuilding the hand. The new
+    /// object sits at the origin until [`Self::reset`] places it.
+    pub fn set_object(&mut self, spec: Option<&ObjectSpec>) {
+        self.state = self.pristine.clone();
+        if let Some(old) = self.object.take() {
+            let st = &mut self.state;
+            st.bodies.remove(
+                old.body,
+                &mut st.islands,
+                &mut st.colliders,
+                &mut st.impulse_joints,
+                &mut st.multibody_joints,
+                &mut st.soft_bodies,
+                true,
+            );
+        }
+        if let Some(spec) = spec {
+            let shape = spec.shape();
+            let mprops = spec.mass_properties(&shape);
+            let st = &mut self.state;
+            let body = st.bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .additional_mass_properties(mprops)
+                    .angular_damping(0.0)
+                    .linear_damping(0.0)
+                    .build(),
+            );
+            let groups = InteractionGroups::new(GROUP_OBJECT, GROUP_HAND | GROUP_STATIC, InteractionTestMode::And);
+            let collider = st.colliders.insert_with_parent(
+                ColliderBuilder::new(shape)
+                    .density(0.0)
+                    .friction(self.config.friction as f32)
+                    .restitution(self.config.restitution as f32)
+                    .collision_groups(groups)
+                    .build(),
+                body,
+                &mut st.bodies,
+            );
+            self.object = Some(ObjectHandles { body, collider });
+        }
+        self.pristine = self.state.clone();
+    }
+
+    /// Whether an object is present.
+    pub fn has_object(&self) -> bool {
+        self.object.is_some()
+    }
+
+    /// Resets exactly: the world as built (object included), the hand base at `base_pose`
+    /// (world), the hand at `hand`, the object at `object` (ignored without an object), the table
+    /// up, the targets at `hand.q`, gains from the config, no feed-forward. The same reset and
+    /// the same targets afterwards give bit-identical trajectories.
+    pub fn reset(
+        &mut self,
+        base_pose: &Isometry3<f64>,
+        hand: &HandState,
+        object: Option<&ObjectState>,
+    ) -> Result<(), SimError> {
+        check_vector("state q", &hand.q, self.num_dofs)?;
+        check_vector("state q̇", &hand.qd, self.num_dofs)?;
+        if let Some(o) = object {
+            for (i, v) in o.position.iter().chain(&o.quaternion).chain(&o.linvel).chain(&o.angvel).enumerate() {
+                if !v.is_finite() {
+                    return Err(SimError::NonFiniteInput { what: "object state", index: i, value: *v });
+                }
+            }
+        }
+        self.state = self.pristine.clone();
+        self.state.bodies[self.hand.base].set_position(pose_from_iso(base_pose), true);
+        {
+            let mb = self.state.multibody_joints.get_multibody_mut(self.mb).expect("hand multibody");
+            let mut disp = vec![0.0f32; mb.ndofs()];
+            for (slot, &q) in self.hand.dofs.iter().zip(&hand.q) {
+                disp[slot.velocity_index] = q as f32;
+            }
+            mb.apply_displacements(&disp);
+            let mut vel = mb.generalized_velocity_mut();
+            vel.fill(0.0);
+            for (slot, &qd) in self.hand.dofs.iter().zip(&hand.qd) {
+                vel[slot.velocity_index] = qd as f32;
+            }
+        }
+        if let (Some(h), Some(o)) = (self.object, object) {
+            let rb = &mut self.state.bodies[h.body];
+            let iso = Isometry3::from_parts(
+                nalgebra::Translation3::from(Vector3::from(o.position)),
+                crate::sim::rotation::quat_from_wxyz(o.quaternion),
+            );
+            rb.set_position(pose_from_iso(&iso), true);
+            rb.set_linvel(glam_from_vec(&Vector3::from(o.linvel)), true);
+            rb.set_angvel(glam_from_vec(&Vector3::from(o.angvel)), true);
+        }
+        self.finish_kinematics();
+        self.targets.copy_from_slice(&hand.q);
+        self.feedforward.fill(0.0);
+        self.gains = self.config.gains;
+        for (t, b) in self.contacts.touching.iter_mut().zip(self.contacts.impulse.iter_mut()) {
+            *t = false;
+            *b = 0.0;
+        }
+        self.contacts.object_touches_table = false;
+        Ok(())
+    }
+
+    fn finish_kinematics(&mut self) {
+        let st = &mut self.state;
+        let mb = st.multibody_joints.get_multibody_mut(self.mb).expect("hand multibody");
+        mb.forward_kinematics(&st.bodies, true);
+        mb.update_rigid_bodies(&mut st.bodies, true);
+        // Colliders follow their bodies at the next step; update them now for queries.
+        for h in self.hand.colliders.iter().chain(self.object.iter().map(|o| &o.collider)) {
+            let parent = st.colliders[*h].parent().expect("hand/object colliders have a parent");
+            let body_pose = *st.bodies[parent].position();
+            let c = &mut st.colliders[*h];
+            let local = *c.position_wrt_parent().expect("attached collider");
+            c.set_position(body_pose * local);
+        }
+    }
+
+    /// Sets the PD position targets q_ref (model coordinates). Clipped to joint limits by the
+    /// caller (the limits themselves are enforced by the solver).
+    pub fn set_targets(&mut self, targets: &[f64]) -> Result<(), SimError> {
+        check_vector("target", targets, self.num_dofs)?;
+        self.targets.copy_from_slice(targets);
+        Ok(())
+    }
+
+    /// The current PD targets.
+    pub fn targets(&self) -> &[f64] {
+        &self.targets
+    }
+
+    /// Sets a constant generalized feed-forward force per coordinate (N or N·m), added to the PD.
+    pub fn set_feedforward(&mut self, force: &[f64]) -> Result<(), SimError> {
+        check_vector("feed-forward", force, self.num_dofs)?;
+        self.feedforward.copy_from_slice(force);
+        Ok(())
+    }
+
+    /// Sets the PD gains until the next reset (evaluation raises the wrist translation gain).
+    pub fn set_gains(&mut self, gains: PdGains) {
+        self.gains = gains;
+    }
+
+    /// The PD gains in force.
+    pub fn gains(&self) -> PdGains {
+        self.gains
+    }
+
+    /// Moves the table out of reach (evaluation), or back.
+    pub fn set_table_lowered(&mut self, lowered: bool) {
+        let z = if lowered { LOWERED_TABLE_Z } else { TABLE_CENTER[2] };
+        let pose = Pose::from_translation(Vector::new(TABLE_CENTER[0] as f32, TABLE_CENTER[1] as f32, z as f32));
+        self.state.bodies[self.table].set_position(pose, true);
+    }
+
+    /// Writes the PD law into rapier's implicit joint springs and damping:
+    /// spring k = kp with rest q_ref + f_ff / kp (so the spring adds the feed-forward force),
+    /// damping kd (+ the description's passive damping when enabled).
+    fn apply_pd(&mut self) {
+        let mb = self
+            .state
+            .multibody_joints
+            .get_multibody_mut(self.mb)
+            .expect("hand multibody");
+        for (i, slot) in self.hand.dofs.iter().enumerate() {
+            let (kp, kd) = if slot.prismatic {
+                (self.gains.kp_translation, self.gains.kd_translation)
+            } else {
+                (self.gains.kp_rotation, self.gains.kd_rotation)
+            };
+            let passive = if self.config.passive_damping { self.hand.passive_damping[i] } else { 0.0 };
+            let rest = if kp > 0.0 { self.targets[i] + self.feedforward[i] / kp } else { self.targets[i] };
+            mb.link_mut(slot.link)
+                .expect("link")
+                .joint
+                .set_spring(slot.axis, kp as f32, rest as f32);
+            mb.damping_mut()[slot.velocity_index] = (kd + passive) as f32;
+        }
+    }
+
+    /// Advances one control step (`substeps` physics steps) with the current targets. A
+    /// non-finite state afterwards is reported; the world must then be reset.
+    pub fn step_control(&mut self) -> Result<(), SimError> {
+        self.apply_pd();
+        for _ in 0..self.config.substeps {
+            self.step_physics();
+        }
+        self.update_contacts();
+        self.check_finite()
+    }
+
+    fn step_physics(&mut self) {
+        let st = &mut self.state;
+        let gravity = Vector::new(0.0, 0.0, -self.config.gravity as f32);
+        self.pipeline.step(
+            gravity,
+            &self.params,
+            &mut st.islands,
+            &mut st.broad_phase,
+            &mut st.narrow_phase,
+            &mut st.bodies,
+            &mut st.colliders,
+            &mut st.impulse_joints,
+            &mut st.multibody_joints,
+            &mut st.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+    }
+
+    fn check_finite(&self) -> Result<(), SimError> {
+        let mb = self.multibody();
+        if mb.generalized_velocity().iter().any(|v| !v.is_finite()) {
+            return Err(SimError::NonFiniteState("hand velocity"));
+        }
+        for slot in &self.hand.dofs {
+            if !mb.link(slot.link).expect("link").joint().coords()[slot.axis].is_finite() {
+                return Err(SimError::NonFiniteState("hand coordinates"));
+            }
+        }
+        if let Some(o) = self.object {
+            let rb = &self.state.bodies[o.body];
+            if !rb.position().is_finite() || !rb.linvel().is_finite() || !rb.angvel().is_finite() {
+                return Err(SimError::NonFiniteState("object"));
+            }
+        }
+        Ok(())
+    }
+
+    fn update_contacts(&mut self) {
+        self.contacts.touching.fill(false);
+        self.contacts.impulse.fill(0.0);
+        self.contacts.object_touches_table = false;
+        let Some(o) = self.object else { return };
+        let touch = self.config.touch_distance as f32;
+        for pair in self.state.narrow_phase.contact_pairs_with(o.collider) {
+            let other = if pair.collider1 == o.collider { pair.collider2 } else { pair.collider1 };
+            let mut touching = false;
+            let mut impulse = 0.0f64;
+            for m in pair.solver_manifolds() {
+                for p in &m.points {
+                    if p.dist <= touch {
+                        touching = true;
+                    }
+                    let t = p.data.tangent_impulse;
+                    impulse += ((p.data.impulse as f64).powi(2) + (t[0] as f64).powi(2) + (t[1] as f64).powi(2)).sqrt();
+                }
+            }
+            if let Some(&part) = self.collider_part.get(&other) {
+                self.contacts.touching[part] |= touching;
+                self.contacts.impulse[part] += impulse;
+            } else if self.static_colliders.contains(&other) && touching {
+                self.contacts.object_touches_table = true;
+            }
+        }
+    }
+
+    fn multibody(&self) -> &Multibody {
+        self.state.multibody_joints.get_multibody(self.mb).expect("hand multibody")
+    }
+
+    /// Current hand coordinates q (model order, base-relative).
+    pub fn q(&self) -> Vec<f64> {
+        let mb = self.multibody();
+        self.hand
+            .dofs
+            .iter()
+            .map(|s| mb.link(s.link).expect("link").joint().coords()[s.axis] as f64)
+            .collect()
+    }
+
+    /// Current hand coordinate velocities q̇.
+    pub fn qd(&self) -> Vec<f64> {
+        let v = self.multibody().generalized_velocity();
+        self.hand.dofs.iter().map(|s| v[s.velocity_index] as f64).collect()
+    }
+
+    /// The hand state (q, q̇).
+    pub fn hand_state(&self) -> HandState {
+        HandState { q: self.q(), qd: self.qd() }
+    }
+
+    /// World pose of the hand base (the initial wrist frame).
+    pub fn base_pose(&self) -> Isometry3<f64> {
+        iso_from_pose(self.state.bodies[self.hand.base].position())
+    }
+
+    /// World poses of every model link (model link order).
+    pub fn link_poses(&self) -> Vec<Isometry3<f64>> {
+        self.hand
+            .link_in_body
+            .iter()
+            .map(|(b, l_in_b)| iso_from_pose(self.state.bodies[self.hand.bodies[*b]].position()) * l_in_b)
+            .collect()
+    }
+
+    /// World positions of the model's keypoints, given the model (for its keypoint links).
+    pub fn keypoints(&self, model: &HandModel) -> Vec<Point3<f64>> {
+        let poses = self.link_poses();
+        model
+            .keypoints
+            .iter()
+            .map(|k| poses[model.link_index(&k.link).expect("validated")] * Point3::origin())
+            .collect()
+    }
+
+    /// The object's state, if there is an object.
+    pub fn object_state(&self) -> Option<ObjectState> {
+        let o = self.object?;
+        let rb = &self.state.bodies[o.body];
+        let iso = iso_from_pose(rb.position());
+        let t = iso.translation.vector;
+        Some(ObjectState {
+            position: [t.x, t.y, t.z],
+            quaternion: crate::sim::rotation::quat_to_wxyz(&iso.rotation),
+            linvel: vec_from_glam(rb.linvel()).into(),
+            angvel: vec_from_glam(rb.angvel()).into(),
+        })
+    }
+
+    /// Contacts of the last physics step.
+    pub fn contacts(&self) -> &ContactReport {
+        &self.contacts
+    }
+}
+
+fn apply_params(params: &mut IntegrationParameters, config: &SimConfig) {
+    params.dt = config.dt as f32;
+    params.num_solver_iterations = config.solver_iterations;
+    params.num_internal_pgs_iterations = config.internal_pgs_iterations;
+    // Recycled contacts misreport impulses across gaps (measured): always recompute.
+    params.contact_recycling = false;
+}
+
+fn check_vector(what: &'static str, v: &[f64], n: usize) -> Result<(), SimError> {
+    if v.len() != n {
+        return Err(SimError::WrongLength { what, expected: n, got: v.len() });
+    }
+    if let Some((index, value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        return Err(SimError::NonFiniteInput { what, index, value: *value });
+    }
+    Ok(())
+}
