@@ -1,6 +1,7 @@
 //! The `dgrasp` command line: one subcommand per job.
 
 
+mod bench;
 mod hand;
 
 use clap::{Parser, Subcommand};
@@ -22,10 +23,12 @@ enum Command {
     TrainMotion(NotBuiltArgs),
     /// Evaluate a policy or a baseline with the paper's metrics (not built yet).
     Eval(NotBuiltArgs),
-    /// Hand descriptions: import a URDF, show a description, check FK against labels.
+    /// Hand descriptions: import a URDF, show a description.
     #[command(subcommand)]
     Hand(hand::HandCommand),
-
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 /// Arguments of a subcommand that is not built yet (accepted and ignored).
@@ -43,6 +46,7 @@ pub fn main() -> ExitCode {
         Command::TrainMotion(_) => not_built("train-motion"),
         Command::Eval(_) => not_built("eval"),
         Command::Hand(c) => hand::run(c),
+        Command::Bench(c) => bench::run(c),
 
     };
     match result {

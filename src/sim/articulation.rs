@@ -108,7 +108,8 @@ pub fn build_hand(
         let builder = if joint.is_none() {
             RigidBodyBuilder::fixed()
         } else {
-            RigidBodyBuilder::dynamic()
+            // A sleeping hand would ignore new targets.
+            RigidBodyBuilder::dynamic().can_sleep(false)
         };
         let mprops = combined_mass_properties(&body_mass[b]);
         let rb = builder
@@ -197,6 +198,9 @@ pub fn build_hand(
         .multibody;
     {
         let mb = multibodies.get_multibody_mut(mb_index).expect("multibody exists");
+        // A fixed root reports 6 DoF until the first forward kinematics: run it before reading
+        // velocity indices.
+        mb.forward_kinematics(bodies, true);
         for (k, h) in handles.iter().enumerate().skip(1) {
             let link_id = mb.links().position(|l| l.rigid_body_handle() == *h).expect("body is a link");
             let link = mb.link(link_id).expect("link exists");
@@ -240,11 +244,16 @@ fn y_to_z() -> Isometry3<f64> {
     )
 }
 
+/// Mass (kg) given to bodies the description leaves massless (rapier needs a positive mass).
+const MIN_MASS: f32 = 1e-5;
+/// Principal inertia (kg·m²) given to bodies the description leaves massless.
+const MIN_INERTIA: f32 = 1e-9;
+
 /// Sums the inertials of the links of one body into mass properties in the body frame.
 fn combined_mass_properties(parts: &[(Isometry3<f64>, Inertial)]) -> MassProperties {
     let total: f64 = parts.iter().map(|(_, i)| i.mass).sum();
     if total <= 0.0 {
-        return MassProperties::default();
+        return MassProperties::new(rapier3d::math::Vector::ZERO, MIN_MASS, rapier3d::math::Vector::splat(MIN_INERTIA));
     }
     let com: Vector3<f64> = parts
         .iter()
@@ -265,6 +274,8 @@ fn combined_mass_properties(parts: &[(Isometry3<f64>, Inertial)]) -> MassPropert
         let shift = Matrix3::identity() * c.norm_squared() - c * c.transpose();
         inertia += rotated + shift * i.mass;
     }
+    // rapier inverts the inertia: the description's zero finger inertias get a tiny floor.
+    inertia += Matrix3::identity() * MIN_INERTIA as f64;
     let m = rapier3d::math::Matrix::from_cols_array(&[
         inertia[(0, 0)] as f32,
         inertia[(1, 0)] as f32,

@@ -73,12 +73,14 @@ pub struct SimConfig {
 }
 
 impl Default for SimConfig {
-    /// The reference's settings: dt 0.00222 s × 13 substeps (control step ≈ 0.03 s).
+    /// The reference's settings: dt 0.00222 s × 13 substeps (control step ≈ 0.03 s). One rapier
+    /// solver iteration: each iteration rebuilds the multibody mass matrix (measured 3.4× slower
+    /// at 4 iterations with the same holds).
     fn default() -> Self {
         Self {
             dt: 0.00222,
             substeps: 13,
-            solver_iterations: 4,
+            solver_iterations: 1,
             internal_pgs_iterations: 1,
             gains: PdGains::REFERENCE,
             friction: 0.8,
@@ -340,6 +342,7 @@ impl HandWorld {
             let st = &mut self.state;
             let body = st.bodies.insert(
                 RigidBodyBuilder::dynamic()
+                    .can_sleep(false)
                     .additional_mass_properties(mprops)
                     .angular_damping(0.0)
                     .linear_damping(0.0)

@@ -1,0 +1,69 @@
+//! `dgrasp bench …`: throughput measurements.
+
+use crate::sim::bench::{measure, BenchScenario};
+use crate::sim::hand_model::HandModel;
+use crate::sim::world::SimConfig;
+use anyhow::Context;
+use clap::Subcommand;
+use std::path::PathBuf;
+
+/// Benchmark subcommands.
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Simulator throughput: `free` (random targets, no contact) and `holding` (hand holding a box),
+    /// single thread and with all cores.
+    Sim {
+        /// Control steps per world.
+        #[arg(long, default_value_t = 300)]
+        steps: usize,
+        /// Threads for the parallel run (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Also write the results as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+/// Runs a bench subcommand.
+pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchCommand::Sim { steps, threads, json } => {
+            let model = HandModel::builtin_mano();
+            let config = SimConfig::default();
+            let all = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let mut report = serde_json::Map::new();
+            println!(
+                "simulator: dt {} s × {} substeps, {} solver iteration(s), {} PGS pass(es)",
+                config.dt, config.substeps, config.solver_iterations, config.internal_pgs_iterations
+            );
+            for (name, scenario) in [("free", BenchScenario::Free), ("holding", BenchScenario::Holding)] {
+                let single = measure(&model, &config, scenario, 1, steps)?;
+                let multi = measure(&model, &config, scenario, all, steps)?;
+                println!(
+                    "{name:8} 1 thread: {:8.1} control steps/s/core ({:9.1} physics steps/s) | {all} threads: {:8.1} control steps/s/core, {:8.1} total",
+                    single.control_steps_per_s_per_core,
+                    single.physics_steps_per_s_per_core,
+                    multi.control_steps_per_s_per_core,
+                    multi.control_steps_per_s_total
+                );
+                report.insert(
+                    name.to_string(),
+                    serde_json::json!({
+                        "control_steps_per_s_per_core": single.control_steps_per_s_per_core,
+                        "physics_steps_per_s_per_core": single.physics_steps_per_s_per_core,
+                        "single_thread": single,
+                        "all_threads": multi,
+                    }),
+                );
+            }
+            report.insert("config".into(), serde_json::to_value(&config)?);
+            if let Some(path) = json {
+                std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+                    .with_context(|| format!("writing {}", path.display()))?;
+                println!("wrote {}", path.display());
+            }
+            Ok(())
+        }
+    }
+}
