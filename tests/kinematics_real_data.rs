@@ -23,7 +23,9 @@ fn max_residual(kin: &Kinematics, set: &LabelSet) -> f64 {
 
 #[test]
 fn fk_reproduces_every_reference_label() {
-    let Some(data) = common::data_dir("fk_reproduces_every_reference_label") else { return };
+    let Some(data) = common::data_dir("fk_reproduces_every_reference_label") else {
+        return;
+    };
     let kin = Kinematics::new(&HandModel::builtin_mano());
     for (file, count) in [
         ("dexycb_train_labels.npz", 376),
@@ -35,22 +37,31 @@ fn fk_reproduces_every_reference_label() {
         assert_eq!(set.labels.len(), count, "{file}");
         assert_eq!(set.object_ids().len(), 20, "{file}");
         let r = max_residual(&kin, &set);
-        eprintln!("{file}: {} labels, max FK residual {:.3e} m", set.labels.len(), r);
+        eprintln!(
+            "{file}: {} labels, max FK residual {:.3e} m",
+            set.labels.len(),
+            r
+        );
         assert!(r < 1e-4, "{file}: FK residual {r} m exceeds 0.1 mm");
     }
 }
 
 #[test]
 fn object_frame_keypoints_match_the_stored_ones() {
-    let Some(data) = common::data_dir("object_frame_keypoints_match_the_stored_ones") else { return };
+    let Some(data) = common::data_dir("object_frame_keypoints_match_the_stored_ones") else {
+        return;
+    };
     let path = data.join("labels/dexycb_train_labels.npz");
     let npz = dgrasp::data::npz::Npz::read(&path).unwrap();
     let rel = npz.get("final_ee_rel").unwrap();
     let set = LabelSet::from_npz(&npz).unwrap();
     for (i, l) in set.labels.iter().enumerate() {
         for (k, p) in l.keypoints_object.iter().enumerate() {
-            for a in 0..3 {
-                assert!((p[a] - rel.row(i)[k * 3 + a]).abs() < 1e-6, "label {i} keypoint {k}");
+            for (a, v) in p.iter().enumerate() {
+                assert!(
+                    (v - rel.row(i)[k * 3 + a]).abs() < 1e-6,
+                    "label {i} keypoint {k}"
+                );
             }
         }
     }
@@ -58,7 +69,9 @@ fn object_frame_keypoints_match_the_stored_ones() {
 
 #[test]
 fn reference_urdf_gives_the_builtin_kinematics() {
-    let Some(data) = common::data_dir("reference_urdf_gives_the_builtin_kinematics") else { return };
+    let Some(data) = common::data_dir("reference_urdf_gives_the_builtin_kinematics") else {
+        return;
+    };
     let urdf = load_urdf(&data.join("mano/mano_mean.urdf"), &HandAnnotations::mano()).unwrap();
     let builtin = HandModel::builtin_mano();
     assert_eq!(urdf.num_dofs(), 51);
@@ -67,7 +80,11 @@ fn reference_urdf_gives_the_builtin_kinematics() {
     let set = LabelSet::load(&data.join("labels/dexycb_test_labels.npz")).unwrap();
     for l in &set.labels {
         let base = Isometry3::identity();
-        for (p, q) in a.keypoints(&base, &l.grasp_qpos).iter().zip(b.keypoints(&base, &l.grasp_qpos)) {
+        for (p, q) in a
+            .keypoints(&base, &l.grasp_qpos)
+            .iter()
+            .zip(b.keypoints(&base, &l.grasp_qpos))
+        {
             assert!((p - q).norm() < 1e-12);
         }
     }

@@ -28,16 +28,27 @@ pub enum BenchCommand {
 /// Runs a bench subcommand.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
-        BenchCommand::Sim { steps, threads, json } => {
+        BenchCommand::Sim {
+            steps,
+            threads,
+            json,
+        } => {
             let model = HandModel::builtin_mano();
             let config = SimConfig::default();
-            let all = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let all = threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let mut report = serde_json::Map::new();
             println!(
                 "simulator: dt {} s × {} substeps, {} solver iteration(s), {} PGS pass(es)",
-                config.dt, config.substeps, config.solver_iterations, config.internal_pgs_iterations
+                config.dt,
+                config.substeps,
+                config.solver_iterations,
+                config.internal_pgs_iterations
             );
-            for (name, scenario) in [("free", BenchScenario::Free), ("holding", BenchScenario::Holding)] {
+            for (name, scenario) in [
+                ("free", BenchScenario::Free),
+                ("holding", BenchScenario::Holding),
+            ] {
                 let single = measure(&model, &config, scenario, 1, steps)?;
                 let multi = measure(&model, &config, scenario, all, steps)?;
                 println!(

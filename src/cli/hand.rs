@@ -29,7 +29,9 @@ pub enum HandCommand {
 
 /// Loads a hand from a `.urdf` (MANO annotations) or `.json` file.
 pub fn load_hand(path: &std::path::Path) -> anyhow::Result<HandModel> {
-    let is_urdf = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("urdf"));
+    let is_urdf = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("urdf"));
     if is_urdf {
         Ok(load_urdf(path, &HandAnnotations::mano())?)
     } else {
@@ -40,7 +42,11 @@ pub fn load_hand(path: &std::path::Path) -> anyhow::Result<HandModel> {
 /// Runs a hand subcommand.
 pub fn run(cmd: HandCommand) -> anyhow::Result<()> {
     match cmd {
-        HandCommand::ImportUrdf { urdf, out, drop_visuals } => {
+        HandCommand::ImportUrdf {
+            urdf,
+            out,
+            drop_visuals,
+        } => {
             let mut model = load_urdf(&urdf, &HandAnnotations::mano())?;
             if drop_visuals {
                 for l in &mut model.links {
@@ -48,7 +54,8 @@ pub fn run(cmd: HandCommand) -> anyhow::Result<()> {
                 }
             }
             let json = serde_json::to_string_pretty(&model)?;
-            std::fs::write(&out, json + "\n").with_context(|| format!("writing {}", out.display()))?;
+            std::fs::write(&out, json + "\n")
+                .with_context(|| format!("writing {}", out.display()))?;
             println!(
                 "wrote {} ({} links, {} joints, {} coordinates)",
                 out.display(),
@@ -63,16 +70,39 @@ pub fn run(cmd: HandCommand) -> anyhow::Result<()> {
                 Some(f) => load_hand(&f)?,
                 None => HandModel::builtin_mano(),
             };
-            let mass: f64 = model.links.iter().filter_map(|l| l.inertial.map(|i| i.mass)).sum();
+            let mass: f64 = model
+                .links
+                .iter()
+                .filter_map(|l| l.inertial.map(|i| i.mass))
+                .sum();
             let ncol: usize = model.links.iter().map(|l| l.collisions.len()).sum();
             println!("hand '{}': {} links, {} joints, {} coordinates, {ncol} collision shapes, mass {mass:.4} kg", model.name, model.links.len(), model.joints.len(), model.num_dofs());
             println!("coordinates:");
             for (i, j) in model.dof_joints().iter().enumerate() {
                 let jt = &model.joints[*j];
-                println!("  {i:2} {:10} {:?} limits [{:+.3}, {:+.3}]", jt.name, jt.kind, jt.limits[0], jt.limits[1]);
+                println!(
+                    "  {i:2} {:10} {:?} limits [{:+.3}, {:+.3}]",
+                    jt.name, jt.kind, jt.limits[0], jt.limits[1]
+                );
             }
-            println!("keypoints: {}", model.keypoints.iter().map(|k| k.name.as_str()).collect::<Vec<_>>().join(" "));
-            println!("contact links: {}", model.contact_links.iter().map(|k| k.name.as_str()).collect::<Vec<_>>().join(" "));
+            println!(
+                "keypoints: {}",
+                model
+                    .keypoints
+                    .iter()
+                    .map(|k| k.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+            println!(
+                "contact links: {}",
+                model
+                    .contact_links
+                    .iter()
+                    .map(|k| k.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
             Ok(())
         }
     }

@@ -1,6 +1,5 @@
 //! The `dgrasp` command line: one subcommand per job.
 
-
 mod bench;
 mod hand;
 
@@ -47,7 +46,6 @@ pub fn main() -> ExitCode {
         Command::Eval(_) => not_built("eval"),
         Command::Hand(c) => hand::run(c),
         Command::Bench(c) => bench::run(c),
-
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

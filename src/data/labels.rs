@@ -144,7 +144,14 @@ impl LabelSet {
                 target_contacts: contacts.row(i).iter().map(|&c| c > 0.5).collect(),
                 initial_qpos: reset.row(i).to_vec(),
                 object_initial_pose: Pose7::from_row(obj_reset.row(i)),
-                object: label_object(&npz.file, i, ids.row(i)[0], mass.row(i)[0], kind.row(i)[0], dims.row(i))?,
+                object: label_object(
+                    &npz.file,
+                    i,
+                    ids.row(i)[0],
+                    mass.row(i)[0],
+                    kind.row(i)[0],
+                    dims.row(i),
+                )?,
                 source: LabelSource::MotionCapture,
             });
         }
@@ -166,15 +173,22 @@ impl LabelSet {
         let ids = npz.get_shaped("label_object_id", n, 1)?;
         let mut labels = Vec::with_capacity(n);
         for i in 0..n {
-            let object = label_object(&npz.file, i, ids.row(i)[0], mass.row(i)[0], kind.row(i)[0], dims.row(i))?;
-            let offset = dexycb_object(object.id).expect("checked by label_object").synth_offset;
+            let object = label_object(
+                &npz.file,
+                i,
+                ids.row(i)[0],
+                mass.row(i)[0],
+                kind.row(i)[0],
+                dims.row(i),
+            )?;
+            let offset = dexycb_object(object.id)
+                .expect("checked by label_object")
+                .synth_offset;
             let mut grasp_qpos = qpos.row(i).to_vec();
-            for k in 0..3 {
-                grasp_qpos[k] += offset[k];
-            }
             let mut object_grasp_pose = Pose7::from_row(obj.row(i));
-            for k in 0..3 {
-                object_grasp_pose.position[k] += offset[k];
+            for (k, d) in offset.iter().enumerate() {
+                grasp_qpos[k] += d;
+                object_grasp_pose.position[k] += d;
             }
             let keypoints_world: Vec<[f64; 3]> = triples(wpos.row(i))
                 .into_iter()
@@ -213,12 +227,29 @@ impl LabelSet {
     }
 }
 
-fn label_object(file: &str, row: usize, id: f64, mass: f64, kind: f64, dims: &[f64]) -> Result<LabelObject, NpzError> {
-    let info = dexycb_object(id as u32).filter(|_| id.fract() == 0.0 && id >= 1.0).ok_or_else(|| {
-        field_err(file, &format!("label_object_id[{row}]"), format!("unknown object id {id}: expected 1..=21"))
-    })?;
+fn label_object(
+    file: &str,
+    row: usize,
+    id: f64,
+    mass: f64,
+    kind: f64,
+    dims: &[f64],
+) -> Result<LabelObject, NpzError> {
+    let info = dexycb_object(id as u32)
+        .filter(|_| id.fract() == 0.0 && id >= 1.0)
+        .ok_or_else(|| {
+            field_err(
+                file,
+                &format!("label_object_id[{row}]"),
+                format!("unknown object id {id}: expected 1..=21"),
+            )
+        })?;
     let collision = CollisionKind::from_code(kind as i64).ok_or_else(|| {
-        field_err(file, &format!("obj_type[{row}]"), format!("unknown collision kind {kind}: expected 0..=3"))
+        field_err(
+            file,
+            &format!("obj_type[{row}]"),
+            format!("unknown collision kind {kind}: expected 0..=3"),
+        )
     })?;
     Ok(LabelObject {
         id: info.id,

@@ -128,18 +128,48 @@ fn parse_npy(buf: &[u8]) -> Result<Array, String> {
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
     let count: usize = shape.iter().product();
     let DType::Plain(ts) = npy.dtype() else {
-        return Err(format!("unsupported dtype {:?}: expected a plain numeric dtype", npy.dtype()));
+        return Err(format!(
+            "unsupported dtype {:?}: expected a plain numeric dtype",
+            npy.dtype()
+        ));
     };
     let data: Vec<f64> = match (ts.type_char(), ts.size_field()) {
         (TypeChar::Float, 8) => npy.into_vec::<f64>().map_err(|e| e.to_string())?,
-        (TypeChar::Float, 4) => npy.into_vec::<f32>().map_err(|e| e.to_string())?.into_iter().map(f64::from).collect(),
-        (TypeChar::Int, 4) => npy.into_vec::<i32>().map_err(|e| e.to_string())?.into_iter().map(f64::from).collect(),
-        (TypeChar::Int, 8) => npy.into_vec::<i64>().map_err(|e| e.to_string())?.into_iter().map(|v| v as f64).collect(),
-        (TypeChar::Uint, 1) | (TypeChar::Bool, 1) => npy.into_vec::<u8>().map_err(|e| e.to_string())?.into_iter().map(f64::from).collect(),
-        _ => return Err(format!("unsupported dtype {ts}: expected f4, f8, i4, i8, u1 or bool")),
+        (TypeChar::Float, 4) => npy
+            .into_vec::<f32>()
+            .map_err(|e| e.to_string())?
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+        (TypeChar::Int, 4) => npy
+            .into_vec::<i32>()
+            .map_err(|e| e.to_string())?
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+        (TypeChar::Int, 8) => npy
+            .into_vec::<i64>()
+            .map_err(|e| e.to_string())?
+            .into_iter()
+            .map(|v| v as f64)
+            .collect(),
+        (TypeChar::Uint, 1) | (TypeChar::Bool, 1) => npy
+            .into_vec::<u8>()
+            .map_err(|e| e.to_string())?
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+        _ => {
+            return Err(format!(
+                "unsupported dtype {ts}: expected f4, f8, i4, i8, u1 or bool"
+            ))
+        }
     };
     if data.len() != count {
-        return Err(format!("truncated data: expected {count} values, got {}", data.len()));
+        return Err(format!(
+            "truncated data: expected {count} values, got {}",
+            data.len()
+        ));
     }
     Ok(Array { shape, data })
 }

@@ -89,8 +89,10 @@ pub fn build_hand(
             link_in_body[c] = Some((body_joint.len() - 1, Isometry3::identity()));
         }
     }
-    let link_in_body: Vec<(usize, Isometry3<f64>)> =
-        link_in_body.into_iter().map(|l| l.expect("every link reached")).collect();
+    let link_in_body: Vec<(usize, Isometry3<f64>)> = link_in_body
+        .into_iter()
+        .map(|l| l.expect("every link reached"))
+        .collect();
     let n_bodies = body_joint.len();
 
     // Mass properties and colliders per body.
@@ -119,7 +121,11 @@ pub fn build_hand(
         handles.push(bodies.insert(rb));
     }
 
-    let groups = InteractionGroups::new(GROUP_HAND, GROUP_STATIC | GROUP_OBJECT, InteractionTestMode::And);
+    let groups = InteractionGroups::new(
+        GROUP_HAND,
+        GROUP_STATIC | GROUP_OBJECT,
+        InteractionTestMode::And,
+    );
     let mut link_colliders: Vec<Vec<ColliderHandle>> = vec![Vec::new(); n_links];
     let mut all_colliders = Vec::new();
     for (li, link) in model.links.iter().enumerate() {
@@ -128,7 +134,11 @@ pub fn build_hand(
             let shape_frame = l_in_b * isometry_from_xyz_rpy(col.origin.xyz, col.origin.rpy);
             let (shape, local) = match &col.shape {
                 Shape::Box { size } => (
-                    SharedShape::cuboid(size[0] as f32 / 2.0, size[1] as f32 / 2.0, size[2] as f32 / 2.0),
+                    SharedShape::cuboid(
+                        size[0] as f32 / 2.0,
+                        size[1] as f32 / 2.0,
+                        size[2] as f32 / 2.0,
+                    ),
                     shape_frame,
                 ),
                 Shape::Capsule { radius, length } => (
@@ -197,12 +207,17 @@ pub fn build_hand(
         .expect("base is in the multibody")
         .multibody;
     {
-        let mb = multibodies.get_multibody_mut(mb_index).expect("multibody exists");
+        let mb = multibodies
+            .get_multibody_mut(mb_index)
+            .expect("multibody exists");
         // A fixed root reports 6 DoF until the first forward kinematics: run it before reading
         // velocity indices.
         mb.forward_kinematics(bodies, true);
         for (k, h) in handles.iter().enumerate().skip(1) {
-            let link_id = mb.links().position(|l| l.rigid_body_handle() == *h).expect("body is a link");
+            let link_id = mb
+                .links()
+                .position(|l| l.rigid_body_handle() == *h)
+                .expect("body is a link");
             let link = mb.link(link_id).expect("link exists");
             dofs[k - 1].link = link_id;
             dofs[k - 1].velocity_index = link.assembly_id();
@@ -231,8 +246,9 @@ pub fn build_hand(
 
 /// Rotation taking the local x axis onto `axis` (identity when they coincide).
 fn align_x_to(axis: Vector3<f64>) -> Isometry3<f64> {
-    let rot = UnitQuaternion::rotation_between(&Vector3::x(), &axis)
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI));
+    let rot = UnitQuaternion::rotation_between(&Vector3::x(), &axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    });
     Isometry3::from_parts(nalgebra::Translation3::identity(), rot)
 }
 
@@ -253,7 +269,11 @@ const MIN_INERTIA: f32 = 1e-9;
 fn combined_mass_properties(parts: &[(Isometry3<f64>, Inertial)]) -> MassProperties {
     let total: f64 = parts.iter().map(|(_, i)| i.mass).sum();
     if total <= 0.0 {
-        return MassProperties::new(rapier3d::math::Vector::ZERO, MIN_MASS, rapier3d::math::Vector::splat(MIN_INERTIA));
+        return MassProperties::new(
+            rapier3d::math::Vector::ZERO,
+            MIN_MASS,
+            rapier3d::math::Vector::splat(MIN_INERTIA),
+        );
     }
     let com: Vector3<f64> = parts
         .iter()

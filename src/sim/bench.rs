@@ -1,7 +1,9 @@
 //! Simulator throughput measurement shared by `dgrasp bench sim` and the criterion bench.
 
 use crate::sim::hand_model::HandModel;
-use crate::sim::scenarios::{palm_hold_targets, random_finger_targets, reset_free, reset_palm_hold, Xorshift};
+use crate::sim::scenarios::{
+    palm_hold_targets, random_finger_targets, reset_free, reset_palm_hold, Xorshift,
+};
 use crate::sim::world::{HandWorld, PdGains, SimConfig, SimError};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -16,12 +18,19 @@ pub enum BenchScenario {
 }
 
 /// Prepares `world` for `scenario`: reset, then 20 control steps of settling for `Holding`.
-pub fn prepare(world: &mut HandWorld, model: &HandModel, scenario: BenchScenario) -> Result<(), SimError> {
+pub fn prepare(
+    world: &mut HandWorld,
+    model: &HandModel,
+    scenario: BenchScenario,
+) -> Result<(), SimError> {
     match scenario {
         BenchScenario::Free => reset_free(world),
         BenchScenario::Holding => {
             reset_palm_hold(world, 0.3)?;
-            world.set_gains(PdGains { kp_translation: 500.0, ..world.config().gains });
+            world.set_gains(PdGains {
+                kp_translation: 500.0,
+                ..world.config().gains
+            });
             world.set_targets(&palm_hold_targets(model, 0.7))?;
             for _ in 0..20 {
                 world.step_control()?;
@@ -77,8 +86,14 @@ pub fn measure(
         .num_threads(threads)
         .build()
         .expect("thread pool");
-    let mut worlds: Vec<HandWorld> = (0..threads).map(|_| HandWorld::new(model, config.clone())).collect();
-    pool.install(|| worlds.par_iter_mut().try_for_each(|w| prepare(w, model, scenario)))?;
+    let mut worlds: Vec<HandWorld> = (0..threads)
+        .map(|_| HandWorld::new(model, config.clone()))
+        .collect();
+    pool.install(|| {
+        worlds
+            .par_iter_mut()
+            .try_for_each(|w| prepare(w, model, scenario))
+    })?;
     let start = Instant::now();
     pool.install(|| {
         worlds.par_iter_mut().enumerate().try_for_each(|(i, w)| {

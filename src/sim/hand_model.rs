@@ -170,8 +170,8 @@ const BUILTIN_MANO_JSON: &str = include_str!("../../assets/hands/mano_mean.json"
 impl HandModel {
     /// The project's built-in MANO mean-shape hand (51 DoF, capsule/box colliders).
     pub fn builtin_mano() -> Self {
-        let model: HandModel =
-            serde_json::from_str(BUILTIN_MANO_JSON).expect("built-in hand description is valid JSON");
+        let model: HandModel = serde_json::from_str(BUILTIN_MANO_JSON)
+            .expect("built-in hand description is valid JSON");
         model
             .validate("assets/hands/mano_mean.json")
             .expect("built-in hand description is valid");
@@ -183,9 +183,8 @@ impl HandModel {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path)
             .map_err(|e| HandModelError::new(&file, "file", format!("cannot read: {e}")))?;
-        let model: HandModel = serde_json::from_str(&text).map_err(|e| {
-            HandModelError::new(&file, format!("line {}", e.line()), e.to_string())
-        })?;
+        let model: HandModel = serde_json::from_str(&text)
+            .map_err(|e| HandModelError::new(&file, format!("line {}", e.line()), e.to_string()))?;
         model.validate(&file)?;
         Ok(model)
     }
@@ -209,7 +208,10 @@ impl HandModel {
 
     /// Lower and upper limits of every coordinate, in coordinate order.
     pub fn dof_limits(&self) -> Vec<[f64; 2]> {
-        self.dof_joints().iter().map(|&j| self.joints[j].limits).collect()
+        self.dof_joints()
+            .iter()
+            .map(|&j| self.joints[j].limits)
+            .collect()
     }
 
     /// The root link: the one link that is no joint's child.
@@ -227,7 +229,11 @@ impl HandModel {
         let mut names = HashSet::new();
         for l in &self.links {
             if !names.insert(l.name.as_str()) {
-                return Err(HandModelError::new(file, format!("link '{}'", l.name), "duplicate link name"));
+                return Err(HandModelError::new(
+                    file,
+                    format!("link '{}'", l.name),
+                    "duplicate link name",
+                ));
             }
             if let Some(i) = &l.inertial {
                 if !(i.mass.is_finite() && i.mass >= 0.0) {
@@ -255,7 +261,10 @@ impl HandModel {
             return Err(HandModelError::new(
                 file,
                 "robot",
-                format!("expected exactly one root link, found {:?}", root_candidates),
+                format!(
+                    "expected exactly one root link, found {:?}",
+                    root_candidates
+                ),
             ));
         }
         seen_links.insert(root_candidates[0]);
@@ -265,13 +274,25 @@ impl HandModel {
                 return Err(HandModelError::new(file, el, "duplicate joint name"));
             }
             if !names.contains(j.parent.as_str()) {
-                return Err(HandModelError::new(file, el, format!("parent link '{}' does not exist", j.parent)));
+                return Err(HandModelError::new(
+                    file,
+                    el,
+                    format!("parent link '{}' does not exist", j.parent),
+                ));
             }
             if !names.contains(j.child.as_str()) {
-                return Err(HandModelError::new(file, el, format!("child link '{}' does not exist", j.child)));
+                return Err(HandModelError::new(
+                    file,
+                    el,
+                    format!("child link '{}' does not exist", j.child),
+                ));
             }
             if !children.insert(j.child.as_str()) {
-                return Err(HandModelError::new(file, el, format!("link '{}' has two parents", j.child)));
+                return Err(HandModelError::new(
+                    file,
+                    el,
+                    format!("link '{}' has two parents", j.child),
+                ));
             }
             if !seen_links.contains(j.parent.as_str()) {
                 return Err(HandModelError::new(
@@ -281,28 +302,55 @@ impl HandModel {
                 ));
             }
             seen_links.insert(j.child.as_str());
-            let finite = j.origin.xyz.iter().chain(&j.origin.rpy).chain(&j.axis).chain(&j.limits).all(|v| v.is_finite());
+            let finite = j
+                .origin
+                .xyz
+                .iter()
+                .chain(&j.origin.rpy)
+                .chain(&j.axis)
+                .chain(&j.limits)
+                .all(|v| v.is_finite());
             if !finite {
-                return Err(HandModelError::new(file, el, "non-finite number in origin, axis or limits"));
+                return Err(HandModelError::new(
+                    file,
+                    el,
+                    "non-finite number in origin, axis or limits",
+                ));
             }
             if j.kind != JointKind::Fixed {
                 let n = (j.axis[0].powi(2) + j.axis[1].powi(2) + j.axis[2].powi(2)).sqrt();
                 if (n - 1.0).abs() > 1e-6 {
-                    return Err(HandModelError::new(file, format!("{el} axis"), format!("expected a unit axis, got {:?}", j.axis)));
+                    return Err(HandModelError::new(
+                        file,
+                        format!("{el} axis"),
+                        format!("expected a unit axis, got {:?}", j.axis),
+                    ));
                 }
                 if j.limits[0] > j.limits[1] {
-                    return Err(HandModelError::new(file, format!("{el} limits"), format!("lower {} > upper {}", j.limits[0], j.limits[1])));
+                    return Err(HandModelError::new(
+                        file,
+                        format!("{el} limits"),
+                        format!("lower {} > upper {}", j.limits[0], j.limits[1]),
+                    ));
                 }
             }
         }
         for k in &self.keypoints {
             if !names.contains(k.link.as_str()) {
-                return Err(HandModelError::new(file, format!("keypoint '{}'", k.name), format!("link '{}' does not exist", k.link)));
+                return Err(HandModelError::new(
+                    file,
+                    format!("keypoint '{}'", k.name),
+                    format!("link '{}' does not exist", k.link),
+                ));
             }
         }
         for c in &self.contact_links {
             if !names.contains(c.link.as_str()) {
-                return Err(HandModelError::new(file, format!("contact link '{}'", c.name), format!("link '{}' does not exist", c.link)));
+                return Err(HandModelError::new(
+                    file,
+                    format!("contact link '{}'", c.name),
+                    format!("link '{}' does not exist", c.link),
+                ));
             }
         }
         Ok(())
@@ -314,7 +362,9 @@ fn check_shape(file: &str, link: &str, shape: &Shape) -> Result<(), HandModelErr
     let positive = |v: f64| v.is_finite() && v > 0.0;
     let ok = match shape {
         Shape::Box { size } => size.iter().all(|&s| positive(s)),
-        Shape::Capsule { radius, length } => positive(*radius) && length.is_finite() && *length >= 0.0,
+        Shape::Capsule { radius, length } => {
+            positive(*radius) && length.is_finite() && *length >= 0.0
+        }
         Shape::Cylinder { radius, length } => positive(*radius) && positive(*length),
         Shape::Sphere { radius } => positive(*radius),
         Shape::Mesh { file: f, scale } => !f.is_empty() && scale.iter().all(|&s| positive(s)),
@@ -322,6 +372,10 @@ fn check_shape(file: &str, link: &str, shape: &Shape) -> Result<(), HandModelErr
     if ok {
         Ok(())
     } else {
-        Err(HandModelError::new(file, el, format!("expected positive finite dimensions, got {shape:?}")))
+        Err(HandModelError::new(
+            file,
+            el,
+            format!("expected positive finite dimensions, got {shape:?}"),
+        ))
     }
 }

@@ -49,7 +49,11 @@ impl Kinematics {
                     parent,
                     child,
                     origin: isometry_from_xyz_rpy(j.origin.xyz, j.origin.rpy),
-                    axis: Unit::new_normalize(Vector3::from(if j.kind == JointKind::Fixed { [1.0, 0.0, 0.0] } else { j.axis })),
+                    axis: Unit::new_normalize(Vector3::from(if j.kind == JointKind::Fixed {
+                        [1.0, 0.0, 0.0]
+                    } else {
+                        j.axis
+                    })),
                     kind: j.kind,
                     dof: d,
                 }
@@ -81,12 +85,14 @@ impl Kinematics {
         poses[self.root] = *base;
         for j in &self.joints {
             let motion = match (j.kind, j.dof) {
-                (JointKind::Revolute, Some(d)) => {
-                    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&j.axis, q[d]))
-                }
-                (JointKind::Prismatic, Some(d)) => {
-                    Isometry3::from_parts(Translation3::from(j.axis.into_inner() * q[d]), UnitQuaternion::identity())
-                }
+                (JointKind::Revolute, Some(d)) => Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&j.axis, q[d]),
+                ),
+                (JointKind::Prismatic, Some(d)) => Isometry3::from_parts(
+                    Translation3::from(j.axis.into_inner() * q[d]),
+                    UnitQuaternion::identity(),
+                ),
                 _ => Isometry3::identity(),
             };
             poses[j.child] = poses[j.parent] * j.origin * motion;

@@ -70,7 +70,11 @@ impl ObjectSpec {
             ObjectInertia::Identity => MassProperties::new(Vector::ZERO, m, Vector::splat(1.0)),
             ObjectInertia::Physical => {
                 let unit = shape.mass_properties(1.0);
-                let scale = if unit.mass() > 0.0 { m / unit.mass() } else { 0.0 };
+                let scale = if unit.mass() > 0.0 {
+                    m / unit.mass()
+                } else {
+                    0.0
+                };
                 let inertia = unit.reconstruct_inertia_matrix() * scale;
                 // Inertia about the origin (parallel-axis), the centre of mass kept at the origin.
                 let c = unit.local_com;

@@ -75,7 +75,12 @@ mod tests {
 
     #[test]
     fn euler_round_trip() {
-        for e in [[0.3, -0.4, 1.2], [-2.0, 1.2, -3.0], [0.0, 0.0, 0.0], [3.0, -1.5, 0.1]] {
+        for e in [
+            [0.3, -0.4, 1.2],
+            [-2.0, 1.2, -3.0],
+            [0.0, 0.0, 0.0],
+            [3.0, -1.5, 0.1],
+        ] {
             let back = matrix_to_euler_xyz(&euler_xyz_to_matrix(e));
             let m0 = euler_xyz_to_matrix(e);
             let m1 = euler_xyz_to_matrix(back);
@@ -87,7 +92,11 @@ mod tests {
     #[test]
     fn euler_is_intrinsic_xyz() {
         // Hand-computed: Rx(π/2)·Rz(π/2) maps x to (0, 0, 1)... Rz(π/2) x = y, then Rx(π/2) y = z.
-        let m = euler_xyz_to_matrix([std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2]);
+        let m = euler_xyz_to_matrix([
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        ]);
         let v = m * Vector3::x();
         assert!((v - Vector3::z()).norm() < 1e-12);
     }
@@ -95,7 +104,11 @@ mod tests {
     #[test]
     fn rpy_is_fixed_axis() {
         // Rz(π/2)·Rx(π/2): x stays x under Rx, then goes to y under Rz.
-        let m = rpy_to_matrix([std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2]);
+        let m = rpy_to_matrix([
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        ]);
         assert!((m * Vector3::x() - Vector3::y()).norm() < 1e-12);
         // z goes to −y under Rx(π/2), then to x under Rz(π/2).
         assert!((m * Vector3::z() - Vector3::x()).norm() < 1e-12);

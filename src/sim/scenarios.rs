@@ -19,7 +19,11 @@ pub struct Xorshift(u64);
 impl Xorshift {
     /// Seeds the generator (a zero seed is replaced by a fixed constant).
     pub fn new(seed: u64) -> Self {
-        Self(if seed == 0 { 0x9E37_79B9_7F4A_7C15 } else { seed })
+        Self(if seed == 0 {
+            0x9E37_79B9_7F4A_7C15
+        } else {
+            seed
+        })
     }
 
     /// Uniform in [0, 1).
@@ -38,7 +42,13 @@ pub fn random_finger_targets(model: &HandModel, rng: &mut Xorshift) -> Vec<f64> 
         .dof_limits()
         .iter()
         .enumerate()
-        .map(|(i, l)| if i < 6 { 0.0 } else { l[0] + rng.uniform() * (l[1] - l[0]) })
+        .map(|(i, l)| {
+            if i < 6 {
+                0.0
+            } else {
+                l[0] + rng.uniform() * (l[1] - l[0])
+            }
+        })
         .collect()
 }
 
@@ -46,8 +56,18 @@ pub fn random_finger_targets(model: &HandModel, rng: &mut Xorshift) -> Vec<f64> 
 pub fn reset_free(world: &mut HandWorld) -> Result<(), SimError> {
     world.set_object(None);
     let n = world.num_dofs();
-    let base = Isometry3::from_parts(Translation3::new(0.5, 0.0, SCENARIO_BASE_Z), UnitQuaternion::identity());
-    world.reset(&base, &HandState { q: vec![0.0; n], qd: vec![0.0; n] }, None)
+    let base = Isometry3::from_parts(
+        Translation3::new(0.5, 0.0, SCENARIO_BASE_Z),
+        UnitQuaternion::identity(),
+    );
+    world.reset(
+        &base,
+        &HandState {
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+        },
+        None,
+    )
 }
 
 /// The hand base pose of the palm-up scenario: the MANO palm faces −y in the hand frame, so a
@@ -78,7 +98,9 @@ pub fn palm_hold_targets(model: &HandModel, flex: f64) -> Vec<f64> {
 /// palm, fingers open; the caller closes them with [`palm_hold_targets`].
 pub fn reset_palm_hold(world: &mut HandWorld, mass: f64) -> Result<(), SimError> {
     let spec = ObjectSpec {
-        geometry: ObjectGeometry::Box { size: [0.06, 0.06, 0.03] },
+        geometry: ObjectGeometry::Box {
+            size: [0.06, 0.06, 0.03],
+        },
         mass,
         inertia: ObjectInertia::Physical,
     };
@@ -88,6 +110,16 @@ pub fn reset_palm_hold(world: &mut HandWorld, mass: f64) -> Result<(), SimError>
     // Palm box centre at (−0.03, 0, 0) in the hand frame, 2.7 cm thick along y: its upper face
     // (−y side, now up) is 1.35 cm above the base; the box rests on it.
     let object_center = base * nalgebra::Point3::new(-0.05, -(0.0135 + 0.015 + 0.001), 0.0);
-    let obj = ObjectState::at_rest([object_center.x, object_center.y, object_center.z], [1.0, 0.0, 0.0, 0.0]);
-    world.reset(&base, &HandState { q: vec![0.0; n], qd: vec![0.0; n] }, Some(&obj))
+    let obj = ObjectState::at_rest(
+        [object_center.x, object_center.y, object_center.z],
+        [1.0, 0.0, 0.0, 0.0],
+    );
+    world.reset(
+        &base,
+        &HandState {
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+        },
+        Some(&obj),
+    )
 }

@@ -138,6 +138,17 @@ fn order_joints_depth_first(
     links: &[Link],
     file: &str,
 ) -> Result<Vec<Joint>, HandModelError> {
+    for j in &joints {
+        for (role, name) in [("parent", &j.parent), ("child", &j.child)] {
+            if !links.iter().any(|l| &l.name == name) {
+                return Err(HandModelError::new(
+                    file,
+                    format!("joint '{}' <{role}>", j.name),
+                    format!("link '{name}' does not exist"),
+                ));
+            }
+        }
+    }
     let roots: Vec<&Link> = links
         .iter()
         .filter(|l| !joints.iter().any(|j| j.child == l.name))
@@ -157,7 +168,10 @@ fn order_joints_depth_first(
         return Err(HandModelError::new(
             file,
             format!("joint '{}'", joints[i].name),
-            format!("parent link '{}' is not connected to the root", joints[i].parent),
+            format!(
+                "parent link '{}' is not connected to the root",
+                joints[i].parent
+            ),
         ));
     }
     Ok(ordered)
@@ -189,7 +203,13 @@ fn visit_depth_first(
     Ok(())
 }
 
-fn parse_vec3(node: roxmltree::Node, attr: &str, default: [f64; 3], file: &str, el: &str) -> Result<[f64; 3], HandModelError> {
+fn parse_vec3(
+    node: roxmltree::Node,
+    attr: &str,
+    default: [f64; 3],
+    file: &str,
+    el: &str,
+) -> Result<[f64; 3], HandModelError> {
     match node.attribute(attr) {
         None => Ok(default),
         Some(s) => {
@@ -197,31 +217,54 @@ fn parse_vec3(node: roxmltree::Node, attr: &str, default: [f64; 3], file: &str, 
                 .split_whitespace()
                 .map(|t| t.parse::<f64>())
                 .collect::<Result<_, _>>()
-                .map_err(|_| HandModelError::new(file, format!("{el} @{attr}"), format!("expected three numbers, got '{s}'")))?;
+                .map_err(|_| {
+                    HandModelError::new(
+                        file,
+                        format!("{el} @{attr}"),
+                        format!("expected three numbers, got '{s}'"),
+                    )
+                })?;
             if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
-                return Err(HandModelError::new(file, format!("{el} @{attr}"), format!("expected three finite numbers, got '{s}'")));
+                return Err(HandModelError::new(
+                    file,
+                    format!("{el} @{attr}"),
+                    format!("expected three finite numbers, got '{s}'"),
+                ));
             }
             Ok([v[0], v[1], v[2]])
         }
     }
 }
 
-fn parse_f64(node: roxmltree::Node, attr: &str, file: &str, el: &str) -> Result<f64, HandModelError> {
+fn parse_f64(
+    node: roxmltree::Node,
+    attr: &str,
+    file: &str,
+    el: &str,
+) -> Result<f64, HandModelError> {
     let s = node
         .attribute(attr)
         .ok_or_else(|| HandModelError::new(file, el, format!("missing attribute '{attr}'")))?;
-    let v = s
-        .trim()
-        .parse::<f64>()
-        .map_err(|_| HandModelError::new(file, format!("{el} @{attr}"), format!("expected a number, got '{s}'")))?;
+    let v = s.trim().parse::<f64>().map_err(|_| {
+        HandModelError::new(
+            file,
+            format!("{el} @{attr}"),
+            format!("expected a number, got '{s}'"),
+        )
+    })?;
     if !v.is_finite() {
-        return Err(HandModelError::new(file, format!("{el} @{attr}"), format!("expected a finite number, got '{s}'")));
+        return Err(HandModelError::new(
+            file,
+            format!("{el} @{attr}"),
+            format!("expected a finite number, got '{s}'"),
+        ));
     }
     Ok(v)
 }
 
 fn child<'a, 'i>(node: roxmltree::Node<'a, 'i>, tag: &str) -> Option<roxmltree::Node<'a, 'i>> {
-    node.children().find(|n| n.is_element() && n.tag_name().name() == tag)
+    node.children()
+        .find(|n| n.is_element() && n.tag_name().name() == tag)
 }
 
 fn parse_origin(node: roxmltree::Node, file: &str, el: &str) -> Result<Origin, HandModelError> {
@@ -235,7 +278,8 @@ fn parse_origin(node: roxmltree::Node, file: &str, el: &str) -> Result<Origin, H
 }
 
 fn parse_geometry(node: roxmltree::Node, file: &str, el: &str) -> Result<Shape, HandModelError> {
-    let g = child(node, "geometry").ok_or_else(|| HandModelError::new(file, el, "missing <geometry>"))?;
+    let g = child(node, "geometry")
+        .ok_or_else(|| HandModelError::new(file, el, "missing <geometry>"))?;
     let shape_node = g
         .children()
         .find(|n| n.is_element())
@@ -289,14 +333,18 @@ fn parse_link(node: roxmltree::Node, file: &str) -> Result<Link, HandModelError>
         None => None,
         Some(i) => {
             let iel = format!("{el} <inertial>");
-            let mass_node = child(i, "mass").ok_or_else(|| HandModelError::new(file, &iel, "missing <mass>"))?;
+            let mass_node = child(i, "mass")
+                .ok_or_else(|| HandModelError::new(file, &iel, "missing <mass>"))?;
             let mass = parse_f64(mass_node, "value", file, &format!("{iel} <mass>"))?;
             let inertia = match child(i, "inertia") {
                 None => [0.0; 6],
                 Some(t) => {
                     let tel = format!("{iel} <inertia>");
                     let mut v = [0.0; 6];
-                    for (k, a) in ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"].iter().enumerate() {
+                    for (k, a) in ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"]
+                        .iter()
+                        .enumerate()
+                    {
                         v[k] = parse_f64(t, a, file, &tel)?;
                     }
                     v
@@ -351,7 +399,9 @@ fn parse_joint(node: roxmltree::Node, file: &str) -> Result<Joint, HandModelErro
             return Err(HandModelError::new(
                 file,
                 &el,
-                format!("unknown joint type '{other}'; expected fixed, revolute, continuous or prismatic"),
+                format!(
+                "unknown joint type '{other}'; expected fixed, revolute, continuous or prismatic"
+            ),
             ))
         }
     };
@@ -359,7 +409,13 @@ fn parse_joint(node: roxmltree::Node, file: &str) -> Result<Joint, HandModelErro
         child(node, tag)
             .and_then(|n| n.attribute("link"))
             .map(str::to_string)
-            .ok_or_else(|| HandModelError::new(file, format!("{el} <{tag}>"), "missing <{tag} link=…>".replace("{tag}", tag)))
+            .ok_or_else(|| {
+                HandModelError::new(
+                    file,
+                    format!("{el} <{tag}>"),
+                    "missing <{tag} link=…>".replace("{tag}", tag),
+                )
+            })
     };
     let parent = link_attr("parent")?;
     let child_link = link_attr("child")?;
@@ -374,7 +430,11 @@ fn parse_joint(node: roxmltree::Node, file: &str) -> Result<Joint, HandModelErro
         };
         let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
         if n < 1e-9 {
-            return Err(HandModelError::new(file, format!("{el} <axis>"), "zero axis"));
+            return Err(HandModelError::new(
+                file,
+                format!("{el} <axis>"),
+                "zero axis",
+            ));
         }
         axis = [a[0] / n, a[1] / n, a[2] / n];
         if ty == "continuous" {
@@ -384,14 +444,19 @@ fn parse_joint(node: roxmltree::Node, file: &str) -> Result<Joint, HandModelErro
                 HandModelError::new(file, &el, format!("{ty} joint without <limit lower upper>"))
             })?;
             let lel = format!("{el} <limit>");
-            limits = [parse_f64(l, "lower", file, &lel)?, parse_f64(l, "upper", file, &lel)?];
+            limits = [
+                parse_f64(l, "lower", file, &lel)?,
+                parse_f64(l, "upper", file, &lel)?,
+            ];
             if l.attribute("effort").is_some() {
                 effort = parse_f64(l, "effort", file, &lel)?;
             }
         }
     }
     let damping = match child(node, "dynamics") {
-        Some(d) if d.attribute("damping").is_some() => parse_f64(d, "damping", file, &format!("{el} <dynamics>"))?,
+        Some(d) if d.attribute("damping").is_some() => {
+            parse_f64(d, "damping", file, &format!("{el} <dynamics>"))?
+        }
         _ => 0.0,
     };
     Ok(Joint {

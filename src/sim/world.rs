@@ -5,7 +5,9 @@
 //! MANO, data README order), relative to the hand base, which sits at the episode's initial
 //! wrist pose (as in the reference). Object poses are world-frame position + unit quaternion.
 
-use crate::sim::articulation::{build_hand, HandArticulation, HandMaterial, GROUP_HAND, GROUP_OBJECT, GROUP_STATIC};
+use crate::sim::articulation::{
+    build_hand, HandArticulation, HandMaterial, GROUP_HAND, GROUP_OBJECT, GROUP_STATIC,
+};
 use crate::sim::convert::{glam_from_vec, iso_from_pose, pose_from_iso, vec_from_glam};
 use crate::sim::hand_model::HandModel;
 use crate::sim::object::{ObjectInertia, ObjectSpec};
@@ -241,10 +243,18 @@ impl HandWorld {
             .expect("hand base is a multibody root")
             .multibody;
 
-        let static_groups = InteractionGroups::new(GROUP_STATIC, GROUP_HAND | GROUP_OBJECT, InteractionTestMode::And);
+        let static_groups = InteractionGroups::new(
+            GROUP_STATIC,
+            GROUP_HAND | GROUP_OBJECT,
+            InteractionTestMode::And,
+        );
         let table = st.bodies.insert(
             RigidBodyBuilder::fixed()
-                .translation(Vector::new(TABLE_CENTER[0] as f32, TABLE_CENTER[1] as f32, TABLE_CENTER[2] as f32))
+                .translation(Vector::new(
+                    TABLE_CENTER[0] as f32,
+                    TABLE_CENTER[1] as f32,
+                    TABLE_CENTER[2] as f32,
+                ))
                 .build(),
         );
         let table_collider = st.colliders.insert_with_parent(
@@ -261,7 +271,11 @@ impl HandWorld {
             &mut st.bodies,
         );
         // The reference world also has a ground plane at z = 0.
-        let ground = st.bodies.insert(RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.5)).build());
+        let ground = st.bodies.insert(
+            RigidBodyBuilder::fixed()
+                .translation(Vector::new(0.0, 0.0, -0.5))
+                .build(),
+        );
         let ground_collider = st.colliders.insert_with_parent(
             ColliderBuilder::cuboid(50.0, 50.0, 0.5)
                 .friction(config.friction as f32)
@@ -348,7 +362,11 @@ impl HandWorld {
                     .linear_damping(0.0)
                     .build(),
             );
-            let groups = InteractionGroups::new(GROUP_OBJECT, GROUP_HAND | GROUP_STATIC, InteractionTestMode::And);
+            let groups = InteractionGroups::new(
+                GROUP_OBJECT,
+                GROUP_HAND | GROUP_STATIC,
+                InteractionTestMode::And,
+            );
             let collider = st.colliders.insert_with_parent(
                 ColliderBuilder::new(shape)
                     .density(0.0)
@@ -382,16 +400,31 @@ impl HandWorld {
         check_vector("state q", &hand.q, self.num_dofs)?;
         check_vector("state q̇", &hand.qd, self.num_dofs)?;
         if let Some(o) = object {
-            for (i, v) in o.position.iter().chain(&o.quaternion).chain(&o.linvel).chain(&o.angvel).enumerate() {
+            for (i, v) in o
+                .position
+                .iter()
+                .chain(&o.quaternion)
+                .chain(&o.linvel)
+                .chain(&o.angvel)
+                .enumerate()
+            {
                 if !v.is_finite() {
-                    return Err(SimError::NonFiniteInput { what: "object state", index: i, value: *v });
+                    return Err(SimError::NonFiniteInput {
+                        what: "object state",
+                        index: i,
+                        value: *v,
+                    });
                 }
             }
         }
         self.state = self.pristine.clone();
         self.state.bodies[self.hand.base].set_position(pose_from_iso(base_pose), true);
         {
-            let mb = self.state.multibody_joints.get_multibody_mut(self.mb).expect("hand multibody");
+            let mb = self
+                .state
+                .multibody_joints
+                .get_multibody_mut(self.mb)
+                .expect("hand multibody");
             let mut disp = vec![0.0f32; mb.ndofs()];
             for (slot, &q) in self.hand.dofs.iter().zip(&hand.q) {
                 disp[slot.velocity_index] = q as f32;
@@ -417,7 +450,12 @@ impl HandWorld {
         self.targets.copy_from_slice(&hand.q);
         self.feedforward.fill(0.0);
         self.gains = self.config.gains;
-        for (t, b) in self.contacts.touching.iter_mut().zip(self.contacts.impulse.iter_mut()) {
+        for (t, b) in self
+            .contacts
+            .touching
+            .iter_mut()
+            .zip(self.contacts.impulse.iter_mut())
+        {
             *t = false;
             *b = 0.0;
         }
@@ -427,12 +465,22 @@ impl HandWorld {
 
     fn finish_kinematics(&mut self) {
         let st = &mut self.state;
-        let mb = st.multibody_joints.get_multibody_mut(self.mb).expect("hand multibody");
+        let mb = st
+            .multibody_joints
+            .get_multibody_mut(self.mb)
+            .expect("hand multibody");
         mb.forward_kinematics(&st.bodies, true);
         mb.update_rigid_bodies(&mut st.bodies, true);
         // Colliders follow their bodies at the next step; update them now for queries.
-        for h in self.hand.colliders.iter().chain(self.object.iter().map(|o| &o.collider)) {
-            let parent = st.colliders[*h].parent().expect("hand/object colliders have a parent");
+        for h in self
+            .hand
+            .colliders
+            .iter()
+            .chain(self.object.iter().map(|o| &o.collider))
+        {
+            let parent = st.colliders[*h]
+                .parent()
+                .expect("hand/object colliders have a parent");
             let body_pose = *st.bodies[parent].position();
             let c = &mut st.colliders[*h];
             let local = *c.position_wrt_parent().expect("attached collider");
@@ -472,8 +520,16 @@ impl HandWorld {
 
     /// Moves the table out of reach (evaluation), or back.
     pub fn set_table_lowered(&mut self, lowered: bool) {
-        let z = if lowered { LOWERED_TABLE_Z } else { TABLE_CENTER[2] };
-        let pose = Pose::from_translation(Vector::new(TABLE_CENTER[0] as f32, TABLE_CENTER[1] as f32, z as f32));
+        let z = if lowered {
+            LOWERED_TABLE_Z
+        } else {
+            TABLE_CENTER[2]
+        };
+        let pose = Pose::from_translation(Vector::new(
+            TABLE_CENTER[0] as f32,
+            TABLE_CENTER[1] as f32,
+            z as f32,
+        ));
         self.state.bodies[self.table].set_position(pose, true);
     }
 
@@ -492,12 +548,21 @@ impl HandWorld {
             } else {
                 (self.gains.kp_rotation, self.gains.kd_rotation)
             };
-            let passive = if self.config.passive_damping { self.hand.passive_damping[i] } else { 0.0 };
-            let rest = if kp > 0.0 { self.targets[i] + self.feedforward[i] / kp } else { self.targets[i] };
-            mb.link_mut(slot.link)
-                .expect("link")
-                .joint
-                .set_spring(slot.axis, kp as f32, rest as f32);
+            let passive = if self.config.passive_damping {
+                self.hand.passive_damping[i]
+            } else {
+                0.0
+            };
+            let rest = if kp > 0.0 {
+                self.targets[i] + self.feedforward[i] / kp
+            } else {
+                self.targets[i]
+            };
+            mb.link_mut(slot.link).expect("link").joint.set_spring(
+                slot.axis,
+                kp as f32,
+                rest as f32,
+            );
             mb.damping_mut()[slot.velocity_index] = (kd + passive) as f32;
         }
     }
@@ -559,7 +624,11 @@ impl HandWorld {
         let Some(o) = self.object else { return };
         let touch = self.config.touch_distance as f32;
         for pair in self.state.narrow_phase.contact_pairs_with(o.collider) {
-            let other = if pair.collider1 == o.collider { pair.collider2 } else { pair.collider1 };
+            let other = if pair.collider1 == o.collider {
+                pair.collider2
+            } else {
+                pair.collider1
+            };
             let mut touching = false;
             let mut impulse = 0.0f64;
             for m in pair.solver_manifolds() {
@@ -568,7 +637,10 @@ impl HandWorld {
                         touching = true;
                     }
                     let t = p.data.tangent_impulse;
-                    impulse += ((p.data.impulse as f64).powi(2) + (t[0] as f64).powi(2) + (t[1] as f64).powi(2)).sqrt();
+                    impulse += ((p.data.impulse as f64).powi(2)
+                        + (t[0] as f64).powi(2)
+                        + (t[1] as f64).powi(2))
+                    .sqrt();
                 }
             }
             if let Some(&part) = self.collider_part.get(&other) {
@@ -581,7 +653,10 @@ impl HandWorld {
     }
 
     fn multibody(&self) -> &Multibody {
-        self.state.multibody_joints.get_multibody(self.mb).expect("hand multibody")
+        self.state
+            .multibody_joints
+            .get_multibody(self.mb)
+            .expect("hand multibody")
     }
 
     /// Current hand coordinates q (model order, base-relative).
@@ -597,12 +672,19 @@ impl HandWorld {
     /// Current hand coordinate velocities q̇.
     pub fn qd(&self) -> Vec<f64> {
         let v = self.multibody().generalized_velocity();
-        self.hand.dofs.iter().map(|s| v[s.velocity_index] as f64).collect()
+        self.hand
+            .dofs
+            .iter()
+            .map(|s| v[s.velocity_index] as f64)
+            .collect()
     }
 
     /// The hand state (q, q̇).
     pub fn hand_state(&self) -> HandState {
-        HandState { q: self.q(), qd: self.qd() }
+        HandState {
+            q: self.q(),
+            qd: self.qd(),
+        }
     }
 
     /// World pose of the hand base (the initial wrist frame).
@@ -615,7 +697,9 @@ impl HandWorld {
         self.hand
             .link_in_body
             .iter()
-            .map(|(b, l_in_b)| iso_from_pose(self.state.bodies[self.hand.bodies[*b]].position()) * l_in_b)
+            .map(|(b, l_in_b)| {
+                iso_from_pose(self.state.bodies[self.hand.bodies[*b]].position()) * l_in_b
+            })
             .collect()
     }
 
@@ -659,10 +743,18 @@ fn apply_params(params: &mut IntegrationParameters, config: &SimConfig) {
 
 fn check_vector(what: &'static str, v: &[f64], n: usize) -> Result<(), SimError> {
     if v.len() != n {
-        return Err(SimError::WrongLength { what, expected: n, got: v.len() });
+        return Err(SimError::WrongLength {
+            what,
+            expected: n,
+            got: v.len(),
+        });
     }
     if let Some((index, value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-        return Err(SimError::NonFiniteInput { what, index, value: *value });
+        return Err(SimError::NonFiniteInput {
+            what,
+            index,
+            value: *value,
+        });
     }
     Ok(())
 }
