@@ -1,6 +1,7 @@
 //! Data the pipeline reads: grasp labels, object catalogue, meshes, motion targets.
 
 pub mod labels;
+pub mod mesh;
 pub mod npz;
 pub mod objects;
 

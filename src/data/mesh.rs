@@ -1,0 +1,223 @@
+//! Triangle meshes from Wavefront OBJ files, and the collision shapes built from them.
+//!
+//! Units as in the file (the YCB meshes are in metres, object frame). Errors name the file and
+//! the line or what was expected.
+
+use crate::data::labels::LabelObject;
+use crate::data::objects::CollisionKind;
+use crate::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
+use rapier3d::prelude::{SharedShape, Vector};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
+
+/// A triangle mesh: vertices (m) and triangles (vertex indices).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions.
+    pub vertices: Vec<[f64; 3]>,
+    /// Triangles as indices into `vertices`.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// An error reading or using a mesh, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct MeshError {
+    /// The mesh file.
+    pub file: String,
+    /// What went wrong / what was expected.
+    pub message: String,
+}
+
+impl TriMesh {
+    /// Reads an OBJ file: `v x y z [r g b]` and `f` lines (`i`, `i/t`, `i//n`, `i/t/n`, negative
+    /// indices allowed, polygons fanned into triangles); everything else is ignored.
+    pub fn read_obj(path: &Path) -> Result<Self, MeshError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| MeshError {
+            file: file.clone(),
+            message: format!("cannot read mesh: {e}"),
+        })?;
+        Self::parse_obj(&text, &file)
+    }
+
+    /// Parses OBJ text; `file` names the source in errors.
+    pub fn parse_obj(text: &str, file: &str) -> Result<Self, MeshError> {
+        let err = |line: usize, message: String| MeshError {
+            file: file.to_string(),
+            message: format!("line {line}: {message}"),
+        };
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::new();
+        for (n, raw) in text.lines().enumerate() {
+            let line = n + 1;
+            let mut it = raw.split_whitespace();
+            match it.next() {
+                Some("v") => {
+                    let c: Vec<f64> = it
+                        .take(3)
+                        .map(|t| t.parse::<f64>())
+                        .collect::<Result<_, _>>()
+                        .map_err(|_| err(line, format!("expected 'v x y z', got '{raw}'")))?;
+                    if c.len() != 3 || c.iter().any(|v| !v.is_finite()) {
+                        return Err(err(
+                            line,
+                            format!("expected three finite coordinates, got '{raw}'"),
+                        ));
+                    }
+                    vertices.push([c[0], c[1], c[2]]);
+                }
+                Some("f") => {
+                    let mut idx = Vec::new();
+                    for tok in it {
+                        let first = tok.split('/').next().unwrap_or("");
+                        let i: i64 = first
+                            .parse()
+                            .map_err(|_| err(line, format!("bad face index '{tok}'")))?;
+                        let resolved = if i > 0 {
+                            i - 1
+                        } else {
+                            vertices.len() as i64 + i
+                        };
+                        if i == 0 || resolved < 0 || resolved >= vertices.len() as i64 {
+                            return Err(err(
+                                line,
+                                format!(
+                                    "face index {i} out of range (1..={} vertices so far)",
+                                    vertices.len()
+                                ),
+                            ));
+                        }
+                        idx.push(resolved as u32);
+                    }
+                    if idx.len() < 3 {
+                        return Err(err(
+                            line,
+                            format!("a face needs at least 3 vertices, got '{raw}'"),
+                        ));
+                    }
+                    for k in 1..idx.len() - 1 {
+                        triangles.push([idx[0], idx[k], idx[k + 1]]);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if triangles.is_empty() {
+            return Err(MeshError {
+                file: file.to_string(),
+                message: format!("empty mesh: {} vertices and no faces", vertices.len()),
+            });
+        }
+        let mesh = Self {
+            vertices,
+            triangles,
+        };
+        let extent = mesh.extent();
+        if extent.iter().filter(|e| **e > 1e-9).count() < 3 {
+            return Err(MeshError {
+                file: file.to_string(),
+                message: format!("degenerate mesh: it spans {extent:?} m, expected a solid (non-zero extent on all three axes)"),
+            });
+        }
+        Ok(mesh)
+    }
+
+    /// Size of the axis-aligned bounding box (m).
+    pub fn extent(&self) -> [f64; 3] {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for v in &self.vertices {
+            for a in 0..3 {
+                lo[a] = lo[a].min(v[a]);
+                hi[a] = hi[a].max(v[a]);
+            }
+        }
+        [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]]
+    }
+
+    fn points(&self) -> Vec<Vector> {
+        self.vertices
+            .iter()
+            .map(|v| Vector::new(v[0] as f32, v[1] as f32, v[2] as f32))
+            .collect()
+    }
+}
+
+/// How a mesh becomes a collision shape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeshCollision {
+    /// The convex hull of the vertices (fast, fills concavities).
+    ConvexHull,
+    /// A convex decomposition (parry's VHACD), cached per file for the process.
+    ConvexDecomposition,
+}
+
+type ShapeCache = Mutex<HashMap<(PathBuf, MeshCollision), SharedShape>>;
+
+fn shape_cache() -> &'static ShapeCache {
+    static CACHE: OnceLock<ShapeCache> = OnceLock::new();
+    CACHE.get_or_init(|| Mutex::new(HashMap::new()))
+}
+
+/// The collision shape of a mesh file, built once per process and file.
+pub fn mesh_shape(path: &Path, mode: MeshCollision) -> Result<SharedShape, MeshError> {
+    let key = (path.to_path_buf(), mode);
+    if let Some(s) = shape_cache().lock().expect("cache lock").get(&key) {
+        return Ok(s.clone());
+    }
+    let mesh = TriMesh::read_obj(path)?;
+    let file = path.display().to_string();
+    let shape = match mode {
+        MeshCollision::ConvexHull => {
+            SharedShape::convex_hull(&mesh.points()).ok_or_else(|| MeshError {
+                file: file.clone(),
+                message: "degenerate mesh: no convex hull (all points coplanar?)".into(),
+            })?
+        }
+        MeshCollision::ConvexDecomposition => {
+            SharedShape::convex_decomposition(&mesh.points(), &mesh.triangles)
+        }
+    };
+    shape_cache()
+        .lock()
+        .expect("cache lock")
+        .insert(key, shape.clone());
+    Ok(shape)
+}
+
+/// The simulation object of a label: its primitive, or its mesh found under
+/// `data_dir/ycb/<name>/` (file chosen by collision kind).
+pub fn object_spec(
+    object: &LabelObject,
+    data_dir: Option<&Path>,
+    mesh_mode: MeshCollision,
+    inertia: ObjectInertia,
+) -> Result<ObjectSpec, MeshError> {
+    let geometry = match object.collision {
+        CollisionKind::Cylinder => ObjectGeometry::Cylinder {
+            radius: object.dims[0],
+            height: object.dims[1],
+        },
+        CollisionKind::Box => ObjectGeometry::Box { size: object.dims },
+        CollisionKind::Mesh | CollisionKind::AlignedMesh => {
+            let name = object
+                .collision
+                .mesh_file()
+                .expect("mesh kinds have a file");
+            let dir = data_dir.ok_or_else(|| MeshError {
+                file: format!("ycb/{}/{name}", object.name),
+                message: "object needs a mesh but no data directory was given (--data DIR or DGRASP_DATA)".into(),
+            })?;
+            let path = dir.join("ycb").join(&object.name).join(name);
+            ObjectGeometry::Shape(mesh_shape(&path, mesh_mode)?)
+        }
+    };
+    Ok(ObjectSpec {
+        geometry,
+        mass: object.mass,
+        inertia,
+    })
+}

@@ -1,0 +1,122 @@
+//! Meshes: OBJ parsing, errors, and mesh objects resting on the table.
+
+mod common;
+
+use dgrasp::data::labels::LabelSet;
+use dgrasp::data::mesh::{mesh_shape, object_spec, MeshCollision, TriMesh};
+use dgrasp::sim::hand_model::HandModel;
+use dgrasp::sim::object::ObjectInertia;
+use dgrasp::sim::world::{HandState, HandWorld, ObjectState, SimConfig};
+use nalgebra::Isometry3;
+
+const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+f 1 2 3 4\nf 5/1/1 6/2/2 7/3/3 8/4/4\nf 1//1 2//1 6//1 5//1\nf -5 -6 -2 -1\n";
+
+#[test]
+fn parses_faces_of_every_form() {
+    let m = TriMesh::parse_obj(CUBE, "cube.obj").unwrap();
+    assert_eq!(m.vertices.len(), 8);
+    assert_eq!(m.triangles.len(), 8);
+    assert_eq!(m.triangles[6], [3, 2, 6]);
+    assert_eq!(m.extent(), [1.0, 1.0, 1.0]);
+}
+
+#[test]
+fn bad_meshes_are_named() {
+    let e = TriMesh::parse_obj("v 0 0 0\n", "empty.obj")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(e, "empty.obj: empty mesh: 1 vertices and no faces");
+    let e = TriMesh::parse_obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "flat.obj")
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("flat.obj: degenerate mesh"), "{e}");
+    let e = TriMesh::parse_obj("v 0 0 0\nf 1 2 3\n", "idx.obj")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("idx.obj: line 2: face index 2 out of range"),
+        "{e}"
+    );
+    let e = TriMesh::parse_obj("v 0 zero 0\n", "num.obj")
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("num.obj: line 1:"), "{e}");
+    let e = mesh_shape(
+        std::path::Path::new("/nonexistent/m.obj"),
+        MeshCollision::ConvexHull,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.starts_with("/nonexistent/m.obj: cannot read mesh"), "{e}");
+}
+
+#[test]
+fn every_label_object_builds_and_rests_on_the_table() {
+    let Some(data) = common::data_dir("every_label_object_builds_and_rests_on_the_table") else {
+        return;
+    };
+    let set = LabelSet::load(&data.join("labels/dexycb_test_labels.npz")).unwrap();
+    let model = HandModel::builtin_mano();
+    let mut w = HandWorld::new(&model, SimConfig::default());
+    let far = Isometry3::translation(0.0, 0.0, 2.0);
+    let mut seen = std::collections::HashSet::new();
+    for l in &set.labels {
+        if !seen.insert(l.object.id) {
+            continue;
+        }
+        let spec = object_spec(
+            &l.object,
+            Some(&data),
+            MeshCollision::ConvexHull,
+            ObjectInertia::Identity,
+        )
+        .unwrap();
+        w.set_object(Some(&spec));
+        let p = l.object_initial_pose;
+        let obj = ObjectState::at_rest(p.position, p.quaternion);
+        w.reset(
+            &far,
+            &HandState {
+                q: vec![0.0; 51],
+                qd: vec![0.0; 51],
+            },
+            Some(&obj),
+        )
+        .unwrap();
+        for _ in 0..60 {
+            w.step_control().unwrap();
+        }
+        let st = w.object_state().unwrap();
+        let end = st.position;
+        let speed = (st.linvel[0].powi(2) + st.linvel[1].powi(2) + st.linvel[2].powi(2)).sqrt();
+        let moved = ((end[0] - p.position[0]).powi(2)
+            + (end[1] - p.position[1]).powi(2)
+            + (end[2] - p.position[2]).powi(2))
+        .sqrt();
+        eprintln!(
+            "object {} {}: moved {moved:.4} m in 1.7 s on the table, final speed {speed:.4} m/s",
+            l.object.id, l.object.name
+        );
+        // Convex hulls rest differently from the real shapes (scissors tip over): the object must
+        // come to rest on the table, neither falling through nor gaining energy.
+        assert!(moved < 0.15, "object {} moved {moved} m", l.object.name);
+        assert!(
+            speed < 0.05,
+            "object {} still moves at {speed} m/s",
+            l.object.name
+        );
+        assert!(
+            end[2] > dgrasp::sim::world::TABLE_TOP_Z - 0.01,
+            "object {} sank to z = {}",
+            l.object.name,
+            end[2]
+        );
+        assert!(
+            w.contacts().object_touches_table,
+            "object {} should touch the table",
+            l.object.name
+        );
+    }
+    assert_eq!(seen.len(), 20);
+}
