@@ -182,7 +182,7 @@ fn reset_restores_the_state_it_was_given() {
     // Keypoints from the simulator equal f64 forward kinematics at the same state.
     let kin = dgrasp::sim::kinematics::Kinematics::new(&model);
     let fk = kin.keypoints(&palm_up_base(), &q);
-    for (p, r) in w.keypoints(&model).iter().zip(&fk) {
+    for (p, r) in w.keypoints().iter().zip(&fk) {
         assert!((p - r).norm() < 1e-5, "sim keypoint {p} vs FK {r}");
     }
 }

@@ -413,7 +413,7 @@ fn parse_joint(node: roxmltree::Node, file: &str) -> Result<Joint, HandModelErro
                 HandModelError::new(
                     file,
                     format!("{el} <{tag}>"),
-                    "missing <{tag} link=…>".replace("{tag}", tag),
+                    format!("missing <{tag} link=…>"),
                 )
             })
     };

@@ -210,6 +210,7 @@ pub struct HandWorld {
     gains: PdGains,
     contacts: ContactReport,
     num_dofs: usize,
+    keypoint_links: Vec<usize>,
 }
 
 impl HandWorld {
@@ -318,6 +319,11 @@ impl HandWorld {
                 object_touches_table: false,
             },
             num_dofs,
+            keypoint_links: model
+                .keypoints
+                .iter()
+                .map(|k| model.link_index(&k.link).expect("validated"))
+                .collect(),
         };
         world.finish_kinematics();
         world.pristine = world.state.clone();
@@ -703,13 +709,12 @@ impl HandWorld {
             .collect()
     }
 
-    /// World positions of the model's keypoints, given the model (for its keypoint links).
-    pub fn keypoints(&self, model: &HandModel) -> Vec<Point3<f64>> {
+    /// World positions of the model's keypoints (model keypoint order).
+    pub fn keypoints(&self) -> Vec<Point3<f64>> {
         let poses = self.link_poses();
-        model
-            .keypoints
+        self.keypoint_links
             .iter()
-            .map(|k| poses[model.link_index(&k.link).expect("validated")] * Point3::origin())
+            .map(|&l| poses[l] * Point3::origin())
             .collect()
     }
 
