@@ -95,3 +95,20 @@ fn reference_urdf_gives_the_builtin_kinematics() {
         assert_eq!(la.collisions, lb.collisions);
     }
 }
+
+#[test]
+fn motion_targets_load_with_100_targets_each() {
+    let Some(data) = common::data_dir("motion_targets_load_with_100_targets_each") else {
+        return;
+    };
+    for f in ["motion_eval_dict_easy.npz", "motion_eval_dict_hard.npz"] {
+        let t = dgrasp::data::motion_targets::load_motion_targets(&data.join("labels").join(f))
+            .unwrap();
+        assert_eq!(t.len(), 100, "{f}");
+        assert!(t.iter().all(|m| m
+            .displacement
+            .iter()
+            .chain(&m.rotation_euler_xyz)
+            .all(|v| v.is_finite())));
+    }
+}

@@ -2,6 +2,7 @@
 
 pub mod labels;
 pub mod mesh;
+pub mod motion_targets;
 pub mod npz;
 pub mod objects;
 
