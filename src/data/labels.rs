@@ -1,7 +1,7 @@
-//! Grasp labels: one type for every subcommand, loaded from the reference release's npz files
-//! (schema chosen by content).
+//! Grasp labels: one type for every subcommand, loaded from the reference release's npz files or
+//! its original joblib pickles (format and schema chosen by content).
 
-use crate::data::npz::{Npz, NpzError};
+use crate::data::arrays::{ArrayError, ArrayFile};
 use crate::data::objects::{dexycb_object, CollisionKind};
 use std::path::Path;
 
@@ -87,8 +87,8 @@ pub struct LabelSet {
     pub labels: Vec<GraspLabel>,
 }
 
-fn field_err(file: &str, field: &str, message: String) -> NpzError {
-    NpzError {
+fn field_err(file: &str, field: &str, message: String) -> ArrayError {
+    ArrayError {
         file: file.to_string(),
         field: field.to_string(),
         message,
@@ -97,41 +97,41 @@ fn field_err(file: &str, field: &str, message: String) -> NpzError {
 
 impl LabelSet {
     /// Loads a label file; the schema is recognised from its arrays.
-    pub fn load(path: &Path) -> Result<Self, NpzError> {
-        let npz = Npz::read(path)?;
-        Self::from_npz(&npz)
+    pub fn load(path: &Path) -> Result<Self, ArrayError> {
+        let arrays = ArrayFile::read(path)?;
+        Self::from_arrays(&arrays)
     }
 
-    /// Builds labels from an npz archive of either schema.
-    pub fn from_npz(npz: &Npz) -> Result<Self, NpzError> {
-        if npz.arrays.contains_key("final_ee") {
-            Self::from_motion_capture(npz)
-        } else if npz.arrays.contains_key("final_wpos") {
-            Self::from_synthesised(npz)
+    /// Builds labels from the arrays of a label file of either schema.
+    pub fn from_arrays(arrays: &ArrayFile) -> Result<Self, ArrayError> {
+        if arrays.arrays.contains_key("final_ee") {
+            Self::from_motion_capture(arrays)
+        } else if arrays.arrays.contains_key("final_wpos") {
+            Self::from_synthesised(arrays)
         } else {
             Err(field_err(
-                &npz.file,
+                &arrays.file,
                 "archive",
                 format!(
                     "not a label file: expected 'final_ee' (DexYCB schema) or 'final_wpos' (synthesised schema), found {:?}",
-                    npz.arrays.keys().collect::<Vec<_>>()
+                    arrays.arrays.keys().collect::<Vec<_>>()
                 ),
             ))
         }
     }
 
-    fn from_motion_capture(npz: &Npz) -> Result<Self, NpzError> {
-        let n = npz.get("final_qpos")?.rows();
-        let qpos = npz.get_shaped("final_qpos", n, NUM_QPOS)?;
-        let ee = npz.get_shaped("final_ee", n, NUM_KEYPOINTS * 3)?;
-        let obj = npz.get_shaped("final_obj_pos", n, 7)?;
-        let contacts = npz.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;
-        let reset = npz.get_shaped("qpos_reset", n, NUM_QPOS)?;
-        let obj_reset = npz.get_shaped("obj_pose_reset", n, 7)?;
-        let mass = npz.get_shaped("obj_w_stacked", n, 1)?;
-        let dims = npz.get_shaped("obj_dim_stacked", n, 3)?;
-        let kind = npz.get_shaped("obj_type_stacked", n, 1)?;
-        let ids = npz.get_shaped("label_object_id", n, 1)?;
+    fn from_motion_capture(arrays: &ArrayFile) -> Result<Self, ArrayError> {
+        let n = arrays.get("final_qpos")?.rows();
+        let qpos = arrays.get_shaped("final_qpos", n, NUM_QPOS)?;
+        let ee = arrays.get_shaped("final_ee", n, NUM_KEYPOINTS * 3)?;
+        let obj = arrays.get_shaped("final_obj_pos", n, 7)?;
+        let contacts = arrays.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;
+        let reset = arrays.get_shaped("qpos_reset", n, NUM_QPOS)?;
+        let obj_reset = arrays.get_shaped("obj_pose_reset", n, 7)?;
+        let mass = arrays.get_shaped("obj_w_stacked", n, 1)?;
+        let dims = arrays.get_shaped("obj_dim_stacked", n, 3)?;
+        let kind = arrays.get_shaped("obj_type_stacked", n, 1)?;
+        let ids = arrays.get_shaped("label_object_id", n, 1)?;
         let mut labels = Vec::with_capacity(n);
         for i in 0..n {
             let object_grasp_pose = Pose7::from_row(obj.row(i));
@@ -145,7 +145,7 @@ impl LabelSet {
                 initial_qpos: reset.row(i).to_vec(),
                 object_initial_pose: Pose7::from_row(obj_reset.row(i)),
                 object: label_object(
-                    &npz.file,
+                    &arrays.file,
                     i,
                     ids.row(i)[0],
                     mass.row(i)[0],
@@ -156,25 +156,25 @@ impl LabelSet {
             });
         }
         Ok(Self {
-            file: npz.file.clone(),
+            file: arrays.file.clone(),
             labels,
         })
     }
 
-    fn from_synthesised(npz: &Npz) -> Result<Self, NpzError> {
-        let n = npz.get("final_qpos")?.rows();
-        let qpos = npz.get_shaped("final_qpos", n, NUM_QPOS)?;
-        let wpos = npz.get_shaped("final_wpos", n, NUM_KEYPOINTS * 3)?;
-        let obj = npz.get_shaped("final_obj", n, 7)?;
-        let contacts = npz.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;
-        let mass = npz.get_shaped("obj_w", n, 1)?;
-        let dims = npz.get_shaped("obj_dim", n, 3)?;
-        let kind = npz.get_shaped("obj_type", n, 1)?;
-        let ids = npz.get_shaped("label_object_id", n, 1)?;
+    fn from_synthesised(arrays: &ArrayFile) -> Result<Self, ArrayError> {
+        let n = arrays.get("final_qpos")?.rows();
+        let qpos = arrays.get_shaped("final_qpos", n, NUM_QPOS)?;
+        let wpos = arrays.get_shaped("final_wpos", n, NUM_KEYPOINTS * 3)?;
+        let obj = arrays.get_shaped("final_obj", n, 7)?;
+        let contacts = arrays.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;
+        let mass = arrays.get_shaped("obj_w", n, 1)?;
+        let dims = arrays.get_shaped("obj_dim", n, 3)?;
+        let kind = arrays.get_shaped("obj_type", n, 1)?;
+        let ids = arrays.get_shaped("label_object_id", n, 1)?;
         let mut labels = Vec::with_capacity(n);
         for i in 0..n {
             let object = label_object(
-                &npz.file,
+                &arrays.file,
                 i,
                 ids.row(i)[0],
                 mass.row(i)[0],
@@ -213,7 +213,7 @@ impl LabelSet {
             });
         }
         Ok(Self {
-            file: npz.file.clone(),
+            file: arrays.file.clone(),
             labels,
         })
     }
@@ -234,7 +234,7 @@ fn label_object(
     mass: f64,
     kind: f64,
     dims: &[f64],
-) -> Result<LabelObject, NpzError> {
+) -> Result<LabelObject, ArrayError> {
     let info = dexycb_object(id as u32)
         .filter(|_| id.fract() == 0.0 && id >= 1.0)
         .ok_or_else(|| {

@@ -1,10 +1,11 @@
 //! Data the pipeline reads: grasp labels, object catalogue, meshes, motion targets.
 
+pub mod arrays;
 pub mod labels;
 pub mod mesh;
 pub mod motion_targets;
-pub mod npz;
 pub mod objects;
+pub mod pickle;
 
 use std::path::PathBuf;
 

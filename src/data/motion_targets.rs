@@ -1,8 +1,8 @@
 //! Motion-synthesis targets (`motion_eval_dict_{easy,hard}`): per target a displacement added to
 //! the object's grasp position and an Euler XYZ rotation applied to its grasp orientation.
 
+use crate::data::arrays::{ArrayError, ArrayFile};
 use crate::data::labels::Pose7;
-use crate::data::npz::{Npz, NpzError};
 use crate::sim::rotation::{euler_xyz_to_quat, quat_from_wxyz, quat_to_wxyz};
 use std::path::Path;
 
@@ -32,8 +32,8 @@ impl MotionTarget {
 }
 
 /// Loads the targets of a motion-target npz file (`target_pos` N×3, `ang_noise` N×3).
-pub fn load_motion_targets(path: &Path) -> Result<Vec<MotionTarget>, NpzError> {
-    let npz = Npz::read(path)?;
+pub fn load_motion_targets(path: &Path) -> Result<Vec<MotionTarget>, ArrayError> {
+    let npz = ArrayFile::read(path)?;
     let n = npz.get("target_pos")?.rows();
     let pos = npz.get_shaped("target_pos", n, 3)?;
     let ang = npz.get_shaped("ang_noise", n, 3)?;

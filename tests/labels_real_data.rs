@@ -1,0 +1,79 @@
+//! The reference release's labels in both formats: joblib pickles and npz archives.
+
+mod common;
+
+use dgrasp::data::arrays::ArrayFile;
+use dgrasp::data::labels::LabelSet;
+use dgrasp::data::motion_targets::load_motion_targets;
+
+const FILES: [(&str, usize); 4] = [
+    ("dexycb_train_labels", 376),
+    ("dexycb_test_labels", 125),
+    ("dexycb_grasptta_train", 400),
+    ("dexycb_grasptta_test", 200),
+];
+
+#[test]
+fn every_pickle_equals_its_npz_array_for_array() {
+    let Some(data) = common::data_dir("every_pickle_equals_its_npz_array_for_array") else {
+        return;
+    };
+    let names = FILES
+        .iter()
+        .map(|f| f.0)
+        .chain(["motion_eval_dict_easy", "motion_eval_dict_hard"]);
+    for name in names {
+        let pkl = ArrayFile::read(&data.join(format!("dgrasp-original/{name}.pkl"))).unwrap();
+        let npz = ArrayFile::read(&data.join(format!("labels/{name}.npz"))).unwrap();
+        assert_eq!(
+            pkl.arrays.keys().collect::<Vec<_>>(),
+            npz.arrays.keys().collect::<Vec<_>>(),
+            "{name}: array names"
+        );
+        for (field, a) in &npz.arrays {
+            let b = &pkl.arrays[field];
+            assert_eq!(a.shape, b.shape, "{name}/{field}: shape");
+            // Bit-for-bit: both readers convert the stored float64/int32 to f64 losslessly.
+            assert!(
+                a.data
+                    .iter()
+                    .zip(&b.data)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{name}/{field}: values differ"
+            );
+        }
+    }
+}
+
+#[test]
+fn both_formats_give_the_same_labels_with_the_reference_counts() {
+    let Some(data) =
+        common::data_dir("both_formats_give_the_same_labels_with_the_reference_counts")
+    else {
+        return;
+    };
+    for (name, count) in FILES {
+        let pkl = LabelSet::load(&data.join(format!("dgrasp-original/{name}.pkl"))).unwrap();
+        let npz = LabelSet::load(&data.join(format!("labels/{name}.npz"))).unwrap();
+        assert_eq!(pkl.labels.len(), count, "{name}");
+        assert_eq!(pkl.object_ids().len(), 20, "{name}");
+        assert_eq!(pkl.labels, npz.labels, "{name}");
+    }
+}
+
+#[test]
+fn motion_targets_load_from_the_pickles() {
+    let Some(data) = common::data_dir("motion_targets_load_from_the_pickles") else {
+        return;
+    };
+    for level in ["easy", "hard"] {
+        let a = load_motion_targets(
+            &data.join(format!("dgrasp-original/motion_eval_dict_{level}.pkl")),
+        )
+        .unwrap();
+        let b = load_motion_targets(&data.join(format!("labels/motion_eval_dict_{level}.npz")))
+            .unwrap();
+        assert_eq!(a.len(), 100);
+        assert_eq!(a, b, "{level}");
+    }
+}
