@@ -2,6 +2,7 @@
 
 mod bench;
 mod hand;
+mod labels;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -25,6 +26,9 @@ enum Command {
     /// Hand descriptions: import a URDF, show a description.
     #[command(subcommand)]
     Hand(hand::HandCommand),
+    /// Label files: validate them.
+    #[command(subcommand)]
+    Labels(labels::LabelsCommand),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -45,6 +49,7 @@ pub fn main() -> ExitCode {
         Command::TrainMotion(_) => not_built("train-motion"),
         Command::Eval(_) => not_built("eval"),
         Command::Hand(c) => hand::run(c),
+        Command::Labels(c) => labels::run(c),
         Command::Bench(c) => bench::run(c),
     };
     match result {

@@ -2,7 +2,7 @@
 //! its original joblib pickles (format and schema chosen by content).
 
 use crate::data::arrays::{ArrayError, ArrayFile};
-use crate::data::objects::{dexycb_object, CollisionKind};
+use crate::data::objects::{catalogue_object, CollisionKind};
 use std::path::Path;
 
 /// Number of hand coordinates in a label.
@@ -33,7 +33,7 @@ impl Pose7 {
 /// The object a label refers to.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LabelObject {
-    /// 1-based DexYCB object id.
+    /// Catalogue object id (1-based DexYCB id, or 101.. for demo objects).
     pub id: u32,
     /// Object name (mesh folder), from the catalogue.
     pub name: String,
@@ -181,7 +181,7 @@ impl LabelSet {
                 kind.row(i)[0],
                 dims.row(i),
             )?;
-            let offset = dexycb_object(object.id)
+            let offset = catalogue_object(object.id)
                 .expect("checked by label_object")
                 .synth_offset;
             let mut grasp_qpos = qpos.row(i).to_vec();
@@ -235,13 +235,13 @@ fn label_object(
     kind: f64,
     dims: &[f64],
 ) -> Result<LabelObject, ArrayError> {
-    let info = dexycb_object(id as u32)
+    let info = catalogue_object(id as u32)
         .filter(|_| id.fract() == 0.0 && id >= 1.0)
         .ok_or_else(|| {
             field_err(
                 file,
                 &format!("label_object_id[{row}]"),
-                format!("unknown object id {id}: expected 1..=21"),
+                format!("unknown object id {id}: expected a catalogue id (1..=21 DexYCB, 101..=103 demo)"),
             )
         })?;
     let collision = CollisionKind::from_code(kind as i64).ok_or_else(|| {

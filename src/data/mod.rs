@@ -1,6 +1,7 @@
 //! Data the pipeline reads: grasp labels, object catalogue, meshes, motion targets.
 
 pub mod arrays;
+pub mod label_check;
 pub mod labels;
 pub mod mesh;
 pub mod motion_targets;

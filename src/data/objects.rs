@@ -1,4 +1,6 @@
-//! The DexYCB object catalogue (the project's own table, `assets/objects/dexycb_objects.csv`).
+//! The object catalogue: the 21 DexYCB objects (the project's own table,
+//! `assets/objects/dexycb_objects.csv`) and the project's demo primitives
+//! (`assets/objects/demo_objects.csv`, ids from 101).
 
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +30,16 @@ impl CollisionKind {
         }
     }
 
+    /// The catalogue's name of the kind (`cylinder`, `box`, `mesh`, `aligned_mesh`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cylinder => "cylinder",
+            Self::Box => "box",
+            Self::Mesh => "mesh",
+            Self::AlignedMesh => "aligned_mesh",
+        }
+    }
+
     /// The mesh file (inside `ycb/<name>/`) used for simulation, if any.
     pub fn mesh_file(self) -> Option<&'static str> {
         match self {
@@ -41,7 +53,7 @@ impl CollisionKind {
 /// One catalogue object.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ObjectInfo {
-    /// 1-based DexYCB object id.
+    /// Object id: 1-based DexYCB id, or 101.. for demo objects.
     pub id: u32,
     /// YCB name, also the mesh folder name (e.g. `005_tomato_soup_can`).
     pub name: String,
@@ -55,12 +67,22 @@ pub struct ObjectInfo {
     pub synth_offset: [f64; 3],
 }
 
-const CATALOGUE_CSV: &str = include_str!("../../assets/objects/dexycb_objects.csv");
+const DEXYCB_CSV: &str = include_str!("../../assets/objects/dexycb_objects.csv");
+const DEMO_CSV: &str = include_str!("../../assets/objects/demo_objects.csv");
 
 /// The 21 DexYCB objects, by id order.
 pub fn dexycb_catalogue() -> Vec<ObjectInfo> {
+    parse_catalogue(DEXYCB_CSV)
+}
+
+/// The project's demo objects (primitives), by id order.
+pub fn demo_catalogue() -> Vec<ObjectInfo> {
+    parse_catalogue(DEMO_CSV)
+}
+
+fn parse_catalogue(csv: &str) -> Vec<ObjectInfo> {
     let mut out = Vec::new();
-    for line in CATALOGUE_CSV.lines() {
+    for line in csv.lines() {
         if line.starts_with('#') || line.starts_with("id,") || line.trim().is_empty() {
             continue;
         }
@@ -85,9 +107,12 @@ pub fn dexycb_catalogue() -> Vec<ObjectInfo> {
     out
 }
 
-/// The catalogue object with a 1-based id.
-pub fn dexycb_object(id: u32) -> Option<ObjectInfo> {
-    dexycb_catalogue().into_iter().find(|o| o.id == id)
+/// The catalogue object (DexYCB or demo) with this id.
+pub fn catalogue_object(id: u32) -> Option<ObjectInfo> {
+    dexycb_catalogue()
+        .into_iter()
+        .chain(demo_catalogue())
+        .find(|o| o.id == id)
 }
 
 #[cfg(test)]

@@ -206,6 +206,14 @@ impl HandModel {
         self.dof_joints().len()
     }
 
+    /// The joint name of every coordinate, in coordinate order.
+    pub fn dof_names(&self) -> Vec<String> {
+        self.dof_joints()
+            .iter()
+            .map(|&j| self.joints[j].name.clone())
+            .collect()
+    }
+
     /// Lower and upper limits of every coordinate, in coordinate order.
     pub fn dof_limits(&self) -> Vec<[f64; 2]> {
         self.dof_joints()
