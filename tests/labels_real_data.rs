@@ -77,3 +77,33 @@ fn motion_targets_load_from_the_pickles() {
         assert_eq!(a, b, "{level}");
     }
 }
+
+#[test]
+fn unseen_object_splits_hold_out_exactly_their_three_objects() {
+    let Some(data) = common::data_dir("unseen_object_splits_hold_out_exactly_their_three_objects")
+    else {
+        return;
+    };
+    let mut all = LabelSet::load(&data.join("labels/dexycb_train_labels.npz"))
+        .unwrap()
+        .labels;
+    all.extend(
+        LabelSet::load(&data.join("labels/dexycb_test_labels.npz"))
+            .unwrap()
+            .labels,
+    );
+    let splits = dgrasp::data::splits::SplitFile::builtin();
+    assert_eq!(splits.splits.len(), 10);
+    for (name, objects) in &splits.splits {
+        assert_eq!(objects.len(), 3, "{name}");
+        let (train, test) = splits.apply(name, &all).unwrap();
+        assert_eq!(train.len() + test.len(), all.len());
+        assert!(test.iter().all(|l| objects.contains(&l.object.id)));
+        assert!(train.iter().all(|l| !objects.contains(&l.object.id)));
+        assert!(!test.is_empty(), "{name}");
+        // Reproducible: the same split gives the same labels in the same order.
+        let (_, again) = splits.apply(name, &all).unwrap();
+        assert_eq!(test, again);
+    }
+    assert!(splits.apply("nope", &all).is_err());
+}

@@ -7,6 +7,7 @@ pub mod mesh;
 pub mod motion_targets;
 pub mod objects;
 pub mod pickle;
+pub mod splits;
 
 use std::path::PathBuf;
 
