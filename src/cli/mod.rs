@@ -3,6 +3,7 @@
 mod bench;
 mod hand;
 mod labels;
+mod synth_labels;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -29,6 +30,8 @@ enum Command {
     /// Label files: validate them.
     #[command(subcommand)]
     Labels(labels::LabelsCommand),
+    /// Synthesise demo grasp labels on primitive objects (kinematic, no physics).
+    SynthLabels(synth_labels::SynthLabelsArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -50,6 +53,7 @@ pub fn main() -> ExitCode {
         Command::Eval(_) => not_built("eval"),
         Command::Hand(c) => hand::run(c),
         Command::Labels(c) => labels::run(c),
+        Command::SynthLabels(a) => synth_labels::run(a),
         Command::Bench(c) => bench::run(c),
     };
     match result {

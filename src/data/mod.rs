@@ -1,6 +1,7 @@
 //! Data the pipeline reads: grasp labels, object catalogue, meshes, motion targets.
 
 pub mod arrays;
+pub mod grasp_synth;
 pub mod label_check;
 pub mod labels;
 pub mod mesh;

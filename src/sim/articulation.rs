@@ -9,7 +9,8 @@
 //! inertias); colliders carry no density.
 
 use crate::sim::convert::pose_from_iso;
-use crate::sim::hand_model::{HandModel, Inertial, JointKind, Shape};
+use crate::sim::hand_geometry::link_shape;
+use crate::sim::hand_model::{HandModel, Inertial, JointKind};
 use crate::sim::rotation::{isometry_from_xyz_rpy, rpy_to_matrix};
 use nalgebra::{Isometry3, Matrix3, Point3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
@@ -132,27 +133,11 @@ pub fn build_hand(
         let (b, l_in_b) = link_in_body[li];
         for col in &link.collisions {
             let shape_frame = l_in_b * isometry_from_xyz_rpy(col.origin.xyz, col.origin.rpy);
-            let (shape, local) = match &col.shape {
-                Shape::Box { size } => (
-                    SharedShape::cuboid(
-                        size[0] as f32 / 2.0,
-                        size[1] as f32 / 2.0,
-                        size[2] as f32 / 2.0,
-                    ),
-                    shape_frame,
-                ),
-                Shape::Capsule { radius, length } => (
-                    SharedShape::capsule_z(*length as f32 / 2.0, *radius as f32),
-                    shape_frame,
-                ),
-                Shape::Cylinder { radius, length } => (
-                    SharedShape::cylinder(*length as f32 / 2.0, *radius as f32),
-                    shape_frame * y_to_z(),
-                ),
-                Shape::Sphere { radius } => (SharedShape::ball(*radius as f32), shape_frame),
-                // Mesh collision on the hand is not supported by the reference either (capsules).
-                Shape::Mesh { .. } => continue,
+            // Mesh collision on the hand is not supported by the reference either (capsules).
+            let Some((shape, correction)) = link_shape(&col.shape) else {
+                continue;
             };
+            let local = shape_frame * correction;
             let collider = ColliderBuilder::new(shape)
                 .position(pose_from_iso(&local))
                 .density(0.0)
@@ -250,14 +235,6 @@ fn align_x_to(axis: Vector3<f64>) -> Isometry3<f64> {
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
     });
     Isometry3::from_parts(nalgebra::Translation3::identity(), rot)
-}
-
-/// Rotation taking rapier's cylinder axis (y) onto the URDF cylinder axis (z).
-fn y_to_z() -> Isometry3<f64> {
-    Isometry3::from_parts(
-        nalgebra::Translation3::identity(),
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
-    )
 }
 
 /// Mass (kg) given to bodies the description leaves massless (rapier needs a positive mass).

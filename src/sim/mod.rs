@@ -4,6 +4,7 @@
 pub mod articulation;
 pub mod bench;
 pub mod convert;
+pub mod hand_geometry;
 pub mod hand_model;
 pub mod kinematics;
 pub mod object;

@@ -1,0 +1,45 @@
+//! `dgrasp synth-labels`: the kinematic demo-label synthesiser.
+
+use crate::data::grasp_synth::{synthesise, SynthConfig, INT32_FIELDS};
+use crate::sim::hand_model::HandModel;
+use std::path::PathBuf;
+
+/// Arguments of `dgrasp synth-labels`.
+#[derive(clap::Args, Debug)]
+pub struct SynthLabelsArgs {
+    /// Output label file (npz, DexYCB motion-capture schema).
+    #[arg(long)]
+    out: PathBuf,
+    /// Catalogue ids of primitive objects (box/cylinder), comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [101u32, 102, 103])]
+    objects: Vec<u32>,
+    /// Accepted grasps per object.
+    #[arg(long, default_value_t = 8)]
+    grasps_per_object: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Attempts per object before giving up.
+    #[arg(long, default_value_t = 2000)]
+    max_attempts: usize,
+}
+
+/// Runs the synthesiser and writes the label file.
+pub fn run(a: SynthLabelsArgs) -> anyhow::Result<()> {
+    let cfg = SynthConfig {
+        objects: a.objects,
+        grasps_per_object: a.grasps_per_object,
+        seed: a.seed,
+        max_attempts: a.max_attempts,
+    };
+    let (file, stats) = synthesise(&HandModel::builtin_mano(), &cfg).map_err(anyhow::Error::msg)?;
+    for s in &stats {
+        println!(
+            "object {}: {} grasps in {} attempts, {:.1} target contacts on average",
+            s.object, s.accepted, s.attempts, s.mean_target_contacts
+        );
+    }
+    file.write_npz(&a.out, &INT32_FIELDS)?;
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
