@@ -5,6 +5,7 @@ use dgrasp::data::arrays::ArrayFile;
 use dgrasp::data::grasp_synth::{synthesise, SynthConfig};
 use dgrasp::data::label_check::check_label_file;
 use dgrasp::data::labels::LabelSet;
+use dgrasp::data::objects::Catalogue;
 use dgrasp::sim::hand_model::HandModel;
 use std::path::Path;
 
@@ -15,7 +16,12 @@ fn demo_set_loads_and_passes_the_check() {
     let set = LabelSet::load(Path::new(DEMO)).unwrap();
     assert_eq!(set.labels.len(), 24);
     assert_eq!(set.object_ids(), vec![101, 102, 103]);
-    let r = check_label_file(Path::new(DEMO), None, &HandModel::builtin_mano());
+    let r = check_label_file(
+        Path::new(DEMO),
+        None,
+        &HandModel::builtin_mano(),
+        &Catalogue::builtin(),
+    );
     assert!(r.passed(), "{:#?}", r.findings);
     assert!(r.objects.iter().all(|o| o.labels == 8));
     for l in &set.labels {
@@ -41,7 +47,7 @@ fn synthesiser_reproduces_the_committed_demo_set() {
         seed: 1,
         max_attempts: 2000,
     };
-    let (made, _) = synthesise(&HandModel::builtin_mano(), &cfg).unwrap();
+    let (made, _) = synthesise(&HandModel::builtin_mano(), &cfg, &Catalogue::builtin()).unwrap();
     let committed = ArrayFile::read(Path::new(DEMO)).unwrap();
     assert_eq!(
         made.arrays.keys().collect::<Vec<_>>(),
@@ -68,7 +74,7 @@ fn synthesiser_refuses_mesh_objects_with_a_clear_error() {
         seed: 1,
         max_attempts: 10,
     };
-    let e = synthesise(&HandModel::builtin_mano(), &cfg).unwrap_err();
+    let e = synthesise(&HandModel::builtin_mano(), &cfg, &Catalogue::builtin()).unwrap_err();
     assert!(
         e.contains("006_mustard_bottle") && e.contains("primitive"),
         "{e}"

@@ -54,7 +54,7 @@ fn object_frame_keypoints_match_the_stored_ones() {
     let path = data.join("labels/dexycb_train_labels.npz");
     let npz = dgrasp::data::arrays::ArrayFile::read(&path).unwrap();
     let rel = npz.get("final_ee_rel").unwrap();
-    let set = LabelSet::from_arrays(&npz).unwrap();
+    let set = LabelSet::from_arrays(&npz, &dgrasp::data::objects::Catalogue::builtin()).unwrap();
     for (i, l) in set.labels.iter().enumerate() {
         for (k, p) in l.keypoints_object.iter().enumerate() {
             for (a, v) in p.iter().enumerate() {

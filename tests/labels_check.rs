@@ -4,6 +4,7 @@ mod common;
 
 use dgrasp::data::arrays::{Array, ArrayFile};
 use dgrasp::data::label_check::{check_label_file, CheckReport, Severity};
+use dgrasp::data::objects::Catalogue;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::kinematics::Kinematics;
 use nalgebra::Isometry3;
@@ -59,7 +60,7 @@ fn check(f: &ArrayFile, dir: &Path, data: Option<&Path>) -> CheckReport {
     let p = dir.join("labels.npz");
     f.write_npz(&p, &["obj_type_stacked", "label_object_id"])
         .unwrap();
-    check_label_file(&p, data, &HandModel::builtin_mano())
+    check_label_file(&p, data, &HandModel::builtin_mano(), &Catalogue::builtin())
 }
 
 fn assert_reported(r: &CheckReport, sev: Severity, row: Option<usize>, field: &str) {
@@ -138,7 +139,7 @@ fn every_injected_fault_is_reported_with_row_and_field() {
     for cut in [0, 10, bytes.len() / 2, bytes.len() - 1] {
         let t = d.join("truncated.npz");
         std::fs::write(&t, &bytes[..cut]).unwrap();
-        let r = check_label_file(&t, None, &hand);
+        let r = check_label_file(&t, None, &hand, &Catalogue::builtin());
         assert_reported(&r, Severity::Error, None, "archive");
     }
 }
@@ -159,7 +160,7 @@ fn every_reference_file_passes_the_check() {
             data.join(format!("labels/{name}.npz")),
             data.join(format!("dgrasp-original/{name}.pkl")),
         ] {
-            let r = check_label_file(&path, Some(&data), &hand);
+            let r = check_label_file(&path, Some(&data), &hand, &Catalogue::builtin());
             assert!(r.passed(), "{}: {:#?}", r.file, r.findings);
             assert_eq!(r.objects.len(), 20);
             assert!(r.objects.iter().all(|o| o.max_fk_residual_m < 1e-4));

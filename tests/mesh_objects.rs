@@ -120,3 +120,92 @@ fn every_label_object_builds_and_rests_on_the_table() {
     }
     assert_eq!(seen.len(), 20);
 }
+
+#[test]
+fn user_objects_name_arbitrary_obj_files_in_a_config() {
+    use dgrasp::data::objects::Catalogue;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A 6 cm cube mesh next to the object file, referred to by a relative path.
+    let cube: String = CUBE
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(v) => {
+                let c: Vec<f64> = v.split(' ').map(|x| x.parse::<f64>().unwrap()).collect();
+                format!(
+                    "v {} {} {}\n",
+                    0.06 * c[0] - 0.03,
+                    0.06 * c[1] - 0.03,
+                    0.06 * c[2] - 0.03
+                )
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(d.join("my_cube.obj"), cube).unwrap();
+    std::fs::write(
+        d.join("objects.json"),
+        r#"{"objects": [{"id": 201, "name": "my_cube", "mass": 0.1, "collision": "mesh",
+            "dims": [0, 0, 0], "mesh": "my_cube.obj"}]}"#,
+    )
+    .unwrap();
+    let cat = Catalogue::builtin()
+        .with_user_file(&d.join("objects.json"))
+        .unwrap();
+    let o = cat.get(201).unwrap();
+    assert_eq!(o.mesh.as_deref(), Some(d.join("my_cube.obj").as_path()));
+
+    // A label file referring to it loads with the mesh path and builds a simulation shape.
+    let demo = dgrasp::data::arrays::ArrayFile::read(std::path::Path::new(
+        "assets/labels/demo_labels.npz",
+    ))
+    .unwrap();
+    let mut f = demo.clone();
+    let ids = f.arrays.get_mut("label_object_id").unwrap();
+    ids.data.iter_mut().for_each(|v| *v = 201.0);
+    f.arrays
+        .get_mut("obj_type_stacked")
+        .unwrap()
+        .data
+        .iter_mut()
+        .for_each(|v| *v = 2.0);
+    let set = LabelSet::from_arrays(&f, &cat).unwrap();
+    let obj = &set.labels[0].object;
+    assert_eq!(obj.name, "my_cube");
+    let spec = object_spec(
+        obj,
+        None,
+        MeshCollision::ConvexHull,
+        ObjectInertia::Identity,
+    )
+    .unwrap();
+    assert_eq!(spec.mass, 0.2, "mass comes from the label");
+    // Without the catalogue entry the id is unknown.
+    let e = LabelSet::from_arrays(&f, &Catalogue::builtin()).unwrap_err();
+    assert!(e.to_string().contains("label_object_id[0]"), "{e}");
+
+    // Bad object files are named.
+    std::fs::write(
+        d.join("dup.json"),
+        r#"{"objects": [{"id": 4, "name": "x", "mass": 0.1, "collision": "box", "dims": [0.1, 0.1, 0.1]}]}"#,
+    )
+    .unwrap();
+    let e = Catalogue::builtin()
+        .with_user_file(&d.join("dup.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("dup.json") && e.contains("already taken"), "{e}");
+    std::fs::write(
+        d.join("nomesh.json"),
+        r#"{"objects": [{"id": 300, "name": "y", "mass": 0.1, "collision": "mesh", "dims": [0, 0, 0]}]}"#,
+    )
+    .unwrap();
+    let e = Catalogue::builtin()
+        .with_user_file(&d.join("nomesh.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("nomesh.json") && e.contains("needs a 'mesh'"),
+        "{e}"
+    );
+}

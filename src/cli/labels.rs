@@ -2,6 +2,7 @@
 
 use crate::data::label_check::{check_label_file, CheckReport, Severity};
 use crate::data::labels::LabelSource;
+use crate::data::objects::Catalogue;
 use crate::sim::hand_model::HandModel;
 use clap::Subcommand;
 use std::path::PathBuf;
@@ -19,18 +20,29 @@ pub enum LabelsCommand {
         /// ../shared/data).
         #[arg(long)]
         data: Option<PathBuf>,
+        /// A JSON file of extra objects (e.g. arbitrary OBJ meshes) the labels may refer to.
+        #[arg(long)]
+        objects: Option<PathBuf>,
     },
 }
 
 /// Runs a labels subcommand.
 pub fn run(cmd: LabelsCommand) -> anyhow::Result<()> {
     match cmd {
-        LabelsCommand::Check { files, data } => {
+        LabelsCommand::Check {
+            files,
+            data,
+            objects,
+        } => {
             let data = data.or_else(crate::data::default_data_dir);
+            let catalogue = match objects {
+                Some(f) => Catalogue::builtin().with_user_file(&f)?,
+                None => Catalogue::builtin(),
+            };
             let hand = HandModel::builtin_mano();
             let mut failed = 0;
             for f in &files {
-                let report = check_label_file(f, data.as_deref(), &hand);
+                let report = check_label_file(f, data.as_deref(), &hand, &catalogue);
                 print_report(&report);
                 failed += usize::from(!report.passed());
             }

@@ -1,6 +1,7 @@
 //! `dgrasp synth-labels`: the kinematic demo-label synthesiser.
 
 use crate::data::grasp_synth::{synthesise, SynthConfig, INT32_FIELDS};
+use crate::data::objects::Catalogue;
 use crate::sim::hand_model::HandModel;
 use std::path::PathBuf;
 
@@ -19,6 +20,9 @@ pub struct SynthLabelsArgs {
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// A JSON file of extra objects (primitives) to synthesise for.
+    #[arg(long)]
+    object_file: Option<PathBuf>,
     /// Attempts per object before giving up.
     #[arg(long, default_value_t = 2000)]
     max_attempts: usize,
@@ -32,7 +36,12 @@ pub fn run(a: SynthLabelsArgs) -> anyhow::Result<()> {
         seed: a.seed,
         max_attempts: a.max_attempts,
     };
-    let (file, stats) = synthesise(&HandModel::builtin_mano(), &cfg).map_err(anyhow::Error::msg)?;
+    let catalogue = match &a.object_file {
+        Some(f) => Catalogue::builtin().with_user_file(f)?,
+        None => Catalogue::builtin(),
+    };
+    let (file, stats) =
+        synthesise(&HandModel::builtin_mano(), &cfg, &catalogue).map_err(anyhow::Error::msg)?;
     for s in &stats {
         println!(
             "object {}: {} grasps in {} attempts, {:.1} target contacts on average",

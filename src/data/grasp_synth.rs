@@ -9,7 +9,7 @@
 //! at least two fingers are rejected and resampled. Output is the DexYCB motion-capture schema.
 
 use crate::data::arrays::{Array, ArrayFile};
-use crate::data::objects::{catalogue_object, CollisionKind, ObjectInfo};
+use crate::data::objects::{Catalogue, CollisionKind, ObjectInfo};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
@@ -288,19 +288,22 @@ impl<'a> Synth<'a> {
     }
 }
 
-/// Synthesises labels for the configured objects; returns the label arrays (DexYCB
-/// motion-capture schema) and per-object statistics.
+/// Synthesises labels for the configured objects (ids of `catalogue`); returns the label arrays
+/// (DexYCB motion-capture schema) and per-object statistics.
 pub fn synthesise(
     model: &HandModel,
     cfg: &SynthConfig,
+    catalogue: &Catalogue,
 ) -> Result<(ArrayFile, Vec<SynthStats>), String> {
     let synth = Synth::new(model);
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let mut stats = Vec::new();
     let mut rows = 0;
     for &id in &cfg.objects {
-        let info = catalogue_object(id).ok_or_else(|| format!("unknown object id {id}"))?;
-        let s = scene(&info)?;
+        let info = catalogue
+            .get(id)
+            .ok_or_else(|| format!("unknown object id {id}"))?;
+        let s = scene(info)?;
         let mut rng = Xorshift::new(cfg.seed ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let (mut accepted, mut attempts, mut contacts_sum) = (0, 0, 0usize);
         while accepted < cfg.grasps_per_object && attempts < cfg.max_attempts {

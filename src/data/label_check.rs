@@ -4,7 +4,7 @@
 use crate::data::arrays::ArrayFile;
 use crate::data::labels::{LabelSet, LabelSource, NUM_CONTACT_LINKS, NUM_KEYPOINTS, NUM_QPOS};
 use crate::data::mesh::TriMesh;
-use crate::data::objects::{catalogue_object, CollisionKind};
+use crate::data::objects::{Catalogue, CollisionKind};
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
 use nalgebra::{Isometry3, Vector3};
@@ -132,9 +132,14 @@ fn schema_fields(schema: LabelSource) -> Vec<(&'static str, usize)> {
     }
 }
 
-/// Checks one label file (npz or joblib pickle). Meshes of mesh-kind objects are looked up
-/// under `data_dir/ycb/<name>/`.
-pub fn check_label_file(path: &Path, data_dir: Option<&Path>, hand: &HandModel) -> CheckReport {
+/// Checks one label file (npz or joblib pickle) whose object ids refer to `catalogue`. Meshes of
+/// mesh-kind objects are the catalogue's explicit file or `data_dir/ycb/<name>/…`.
+pub fn check_label_file(
+    path: &Path,
+    data_dir: Option<&Path>,
+    hand: &HandModel,
+    catalogue: &Catalogue,
+) -> CheckReport {
     let file = path.display().to_string();
     let mut report = CheckReport {
         file: file.clone(),
@@ -187,11 +192,11 @@ pub fn check_label_file(path: &Path, data_dir: Option<&Path>, hand: &HandModel) 
     if !report.passed() {
         return report;
     }
-    check_rows(&arrays, schema, n, hand, &mut report);
+    check_rows(&arrays, schema, n, hand, catalogue, &mut report);
     if !report.passed() {
         return report;
     }
-    let set = match LabelSet::from_arrays(&arrays) {
+    let set = match LabelSet::from_arrays(&arrays, catalogue) {
         Ok(s) => s,
         Err(e) => {
             report
@@ -219,6 +224,7 @@ fn check_rows(
     schema: LabelSource,
     n: usize,
     hand: &HandModel,
+    catalogue: &Catalogue,
     report: &mut CheckReport,
 ) {
     let file = report.file.clone();
@@ -260,7 +266,7 @@ fn check_rows(
             }
         }
         let id = get("label_object_id").row(row)[0];
-        if id.fract() != 0.0 || id < 1.0 || catalogue_object(id as u32).is_none() {
+        if id.fract() != 0.0 || id < 1.0 || catalogue.get(id as u32).is_none() {
             report.findings.push(error(
                 &file,
                 Some(row),
@@ -363,10 +369,18 @@ fn summarise(
         let s = per_object.entry(l.object.id).or_insert_with(|| {
             let mut finding = None;
             if let Some(mesh) = l.object.collision.mesh_file() {
-                let rel = format!("ycb/{}/{mesh}", l.object.name);
-                let message = match data_dir {
+                let rel = match &l.object.mesh {
+                    Some(p) => p.display().to_string(),
+                    None => format!("ycb/{}/{mesh}", l.object.name),
+                };
+                let path = match (&l.object.mesh, data_dir) {
+                    (Some(p), _) => Some(p.clone()),
+                    (None, Some(d)) => Some(d.join(&rel)),
+                    (None, None) => None,
+                };
+                let message = match path {
                     None => Some("object needs a mesh but no data directory was given (--data DIR or DGRASP_DATA)".to_string()),
-                    Some(d) => TriMesh::read_obj(&d.join(&rel)).err().map(|e| format!("{}: {}", e.file, e.message)),
+                    Some(p) => TriMesh::read_obj(&p).err().map(|e| format!("{}: {}", e.file, e.message)),
                 };
                 finding = message.map(|m| error(&file, Some(row), &format!("mesh {rel}"), m));
             }

@@ -2,7 +2,7 @@
 //! its original joblib pickles (format and schema chosen by content).
 
 use crate::data::arrays::{ArrayError, ArrayFile};
-use crate::data::objects::{catalogue_object, CollisionKind};
+use crate::data::objects::{Catalogue, CollisionKind};
 use std::path::Path;
 
 /// Number of hand coordinates in a label.
@@ -43,6 +43,8 @@ pub struct LabelObject {
     pub collision: CollisionKind,
     /// Primitive dims (m), from the label.
     pub dims: [f64; 3],
+    /// An explicit mesh file (user objects); `None`: `<data>/ycb/<name>/…` by kind.
+    pub mesh: Option<std::path::PathBuf>,
 }
 
 /// Which file schema a label came from.
@@ -96,18 +98,24 @@ fn field_err(file: &str, field: &str, message: String) -> ArrayError {
 }
 
 impl LabelSet {
-    /// Loads a label file; the schema is recognised from its arrays.
+    /// Loads a label file against the built-in catalogue; format and schema are recognised
+    /// from the content.
     pub fn load(path: &Path) -> Result<Self, ArrayError> {
+        Self::load_with(path, &Catalogue::builtin())
+    }
+
+    /// Loads a label file whose object ids refer to `catalogue`.
+    pub fn load_with(path: &Path, catalogue: &Catalogue) -> Result<Self, ArrayError> {
         let arrays = ArrayFile::read(path)?;
-        Self::from_arrays(&arrays)
+        Self::from_arrays(&arrays, catalogue)
     }
 
     /// Builds labels from the arrays of a label file of either schema.
-    pub fn from_arrays(arrays: &ArrayFile) -> Result<Self, ArrayError> {
+    pub fn from_arrays(arrays: &ArrayFile, catalogue: &Catalogue) -> Result<Self, ArrayError> {
         if arrays.arrays.contains_key("final_ee") {
-            Self::from_motion_capture(arrays)
+            Self::from_motion_capture(arrays, catalogue)
         } else if arrays.arrays.contains_key("final_wpos") {
-            Self::from_synthesised(arrays)
+            Self::from_synthesised(arrays, catalogue)
         } else {
             Err(field_err(
                 &arrays.file,
@@ -120,7 +128,7 @@ impl LabelSet {
         }
     }
 
-    fn from_motion_capture(arrays: &ArrayFile) -> Result<Self, ArrayError> {
+    fn from_motion_capture(arrays: &ArrayFile, catalogue: &Catalogue) -> Result<Self, ArrayError> {
         let n = arrays.get("final_qpos")?.rows();
         let qpos = arrays.get_shaped("final_qpos", n, NUM_QPOS)?;
         let ee = arrays.get_shaped("final_ee", n, NUM_KEYPOINTS * 3)?;
@@ -145,6 +153,7 @@ impl LabelSet {
                 initial_qpos: reset.row(i).to_vec(),
                 object_initial_pose: Pose7::from_row(obj_reset.row(i)),
                 object: label_object(
+                    catalogue,
                     &arrays.file,
                     i,
                     ids.row(i)[0],
@@ -161,7 +170,7 @@ impl LabelSet {
         })
     }
 
-    fn from_synthesised(arrays: &ArrayFile) -> Result<Self, ArrayError> {
+    fn from_synthesised(arrays: &ArrayFile, catalogue: &Catalogue) -> Result<Self, ArrayError> {
         let n = arrays.get("final_qpos")?.rows();
         let qpos = arrays.get_shaped("final_qpos", n, NUM_QPOS)?;
         let wpos = arrays.get_shaped("final_wpos", n, NUM_KEYPOINTS * 3)?;
@@ -174,6 +183,7 @@ impl LabelSet {
         let mut labels = Vec::with_capacity(n);
         for i in 0..n {
             let object = label_object(
+                catalogue,
                 &arrays.file,
                 i,
                 ids.row(i)[0],
@@ -181,7 +191,8 @@ impl LabelSet {
                 kind.row(i)[0],
                 dims.row(i),
             )?;
-            let offset = catalogue_object(object.id)
+            let offset = catalogue
+                .get(object.id)
                 .expect("checked by label_object")
                 .synth_offset;
             let mut grasp_qpos = qpos.row(i).to_vec();
@@ -228,6 +239,7 @@ impl LabelSet {
 }
 
 fn label_object(
+    catalogue: &Catalogue,
     file: &str,
     row: usize,
     id: f64,
@@ -235,7 +247,8 @@ fn label_object(
     kind: f64,
     dims: &[f64],
 ) -> Result<LabelObject, ArrayError> {
-    let info = catalogue_object(id as u32)
+    let info = catalogue
+        .get(id as u32)
         .filter(|_| id.fract() == 0.0 && id >= 1.0)
         .ok_or_else(|| {
             field_err(
@@ -253,7 +266,8 @@ fn label_object(
     })?;
     Ok(LabelObject {
         id: info.id,
-        name: info.name,
+        name: info.name.clone(),
+        mesh: info.mesh.clone(),
         mass,
         collision,
         dims: [dims[0], dims[1], dims[2]],

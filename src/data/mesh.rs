@@ -203,6 +203,13 @@ pub fn object_spec(
         },
         CollisionKind::Box => ObjectGeometry::Box { size: object.dims },
         CollisionKind::Mesh | CollisionKind::AlignedMesh => {
+            if let Some(path) = &object.mesh {
+                return Ok(ObjectSpec {
+                    geometry: ObjectGeometry::Shape(mesh_shape(path, mesh_mode)?),
+                    mass: object.mass,
+                    inertia,
+                });
+            }
             let name = object
                 .collision
                 .mesh_file()

@@ -64,7 +64,12 @@ pub struct ObjectInfo {
     /// Primitive dimensions (m): cylinder (radius, height, 0), box (x, y, z size).
     pub dims: [f64; 3],
     /// World-frame offset (m) added to synthesised labels' positions.
+    #[serde(default)]
     pub synth_offset: [f64; 3],
+    /// An explicit mesh file for mesh kinds (user objects); `None` means
+    /// `<data>/ycb/<name>/<file chosen by kind>`.
+    #[serde(default)]
+    pub mesh: Option<std::path::PathBuf>,
 }
 
 const DEXYCB_CSV: &str = include_str!("../../assets/objects/dexycb_objects.csv");
@@ -102,17 +107,91 @@ fn parse_catalogue(csv: &str) -> Vec<ObjectInfo> {
             collision,
             dims: [num(4), num(5), num(6)],
             synth_offset: [num(7), num(8), num(9)],
+            mesh: None,
         });
     }
     out
 }
 
-/// The catalogue object (DexYCB or demo) with this id.
-pub fn catalogue_object(id: u32) -> Option<ObjectInfo> {
-    dexycb_catalogue()
-        .into_iter()
-        .chain(demo_catalogue())
-        .find(|o| o.id == id)
+/// The objects labels may refer to: the built-in DexYCB and demo objects plus any user objects
+/// (arbitrary OBJ meshes or primitives) read from a JSON file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Catalogue {
+    /// Every object, unique ids.
+    pub objects: Vec<ObjectInfo>,
+}
+
+/// The JSON shape of a user object file: `{"objects": [ObjectInfo, ...]}`.
+#[derive(Deserialize)]
+struct UserObjects {
+    objects: Vec<ObjectInfo>,
+}
+
+impl Catalogue {
+    /// The 21 DexYCB objects and the demo primitives.
+    pub fn builtin() -> Self {
+        Self {
+            objects: dexycb_catalogue()
+                .into_iter()
+                .chain(demo_catalogue())
+                .collect(),
+        }
+    }
+
+    /// Adds the objects of a user file, e.g.
+    /// `{"objects": [{"id": 201, "name": "my_mug", "mass": 0.2, "collision": "mesh",
+    /// "dims": [0, 0, 0], "mesh": "mug.obj"}]}`; a relative `mesh` path is taken from the file's
+    /// folder. Errors name the file and the object.
+    pub fn with_user_file(mut self, path: &std::path::Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+        let user: UserObjects = serde_json::from_str(&text).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: expected {{\"objects\": [{{id, name, mass, collision, dims, mesh?}}]}}: {e}",
+                path.display()
+            )
+        })?;
+        let dir = path.parent().unwrap_or(std::path::Path::new("."));
+        for mut o in user.objects {
+            if self.get(o.id).is_some() {
+                anyhow::bail!(
+                    "{}: object {}: id {} is already taken",
+                    path.display(),
+                    o.name,
+                    o.id
+                );
+            }
+            if o.mass.is_nan() || o.mass <= 0.0 {
+                anyhow::bail!(
+                    "{}: object {}: mass {} kg, expected > 0",
+                    path.display(),
+                    o.name,
+                    o.mass
+                );
+            }
+            let needs_mesh = matches!(
+                o.collision,
+                CollisionKind::Mesh | CollisionKind::AlignedMesh
+            );
+            match &o.mesh {
+                Some(m) if m.is_relative() => o.mesh = Some(dir.join(m)),
+                None if needs_mesh => anyhow::bail!(
+                    "{}: object {}: collision '{}' needs a 'mesh' file",
+                    path.display(),
+                    o.name,
+                    o.collision.name()
+                ),
+                _ => {}
+            }
+            self.objects.push(o);
+        }
+        Ok(self)
+    }
+
+    /// The object with this id.
+    pub fn get(&self, id: u32) -> Option<&ObjectInfo> {
+        self.objects.iter().find(|o| o.id == id)
+    }
 }
 
 #[cfg(test)]
