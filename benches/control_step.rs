@@ -12,7 +12,7 @@ fn control_step(c: &mut Criterion) {
         ("control_step_free", BenchScenario::Free),
         ("control_step_holding", BenchScenario::Holding),
     ] {
-        let mut world = HandWorld::new(&model, SimConfig::default());
+        let mut world = HandWorld::new(&model, SimConfig::default()).unwrap();
         prepare(&mut world, &model, scenario).expect("scenario prepares");
         let mut rng = Xorshift::new(1);
         c.bench_function(name, |b| {

@@ -58,7 +58,7 @@ fn every_label_object_builds_and_rests_on_the_table() {
     };
     let set = LabelSet::load(&data.join("labels/dexycb_test_labels.npz")).unwrap();
     let model = HandModel::builtin_mano();
-    let mut w = HandWorld::new(&model, SimConfig::default());
+    let mut w = HandWorld::new(&model, SimConfig::default()).unwrap();
     let far = Isometry3::translation(0.0, 0.0, 2.0);
     let mut seen = std::collections::HashSet::new();
     for l in &set.labels {

@@ -1,78 +1,93 @@
 //! Physical behaviour of the simulator: tracking, robustness, holding, determinism, contacts,
 //! bad input.
 
+use dgrasp::sim::articulation::ArticulationKind;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
 use dgrasp::sim::scenarios::*;
 use dgrasp::sim::world::*;
 use nalgebra::Vector3;
 
-fn world() -> (HandModel, HandWorld) {
+/// Both articulations: every physical property is checked on each.
+const KINDS: [ArticulationKind; 2] = [ArticulationKind::Fast, ArticulationKind::Reference];
+
+fn config(kind: ArticulationKind) -> SimConfig {
+    match kind {
+        ArticulationKind::Fast => SimConfig::fast(),
+        ArticulationKind::Reference => SimConfig::reference(),
+    }
+}
+
+fn world(kind: ArticulationKind) -> (HandModel, HandWorld) {
     let model = HandModel::builtin_mano();
-    let w = HandWorld::new(&model, SimConfig::default());
+    let w = HandWorld::new(&model, config(kind)).unwrap();
     (model, w)
 }
 
 #[test]
 fn fingers_track_random_targets_within_0_15_s() {
-    let (model, mut w) = world();
-    reset_free(&mut w).unwrap();
-    let mut rng = Xorshift::new(7);
-    let (mut sum, mut count, mut worst) = (0.0, 0, 0.0f64);
-    for _ in 0..20 {
-        let t = random_finger_targets(&model, &mut rng);
-        w.set_targets(&t).unwrap();
-        for _ in 0..5 {
-            w.step_control().unwrap();
+    for kind in KINDS {
+        let (model, mut w) = world(kind);
+        reset_free(&mut w).unwrap();
+        let mut rng = Xorshift::new(7);
+        let (mut sum, mut count, mut worst) = (0.0, 0, 0.0f64);
+        for _ in 0..20 {
+            let t = random_finger_targets(&model, &mut rng);
+            w.set_targets(&t).unwrap();
+            for _ in 0..5 {
+                w.step_control().unwrap();
+            }
+            let q = w.q();
+            for i in 6..51 {
+                let e = (q[i] - t[i]).abs();
+                sum += e;
+                count += 1;
+                worst = worst.max(e);
+            }
         }
-        let q = w.q();
-        for i in 6..51 {
-            let e = (q[i] - t[i]).abs();
-            sum += e;
-            count += 1;
-            worst = worst.max(e);
-        }
+        let mean = sum / count as f64;
+        eprintln!(
+            "{kind:?}: tracking error 0.15 s after a target change: mean {mean:.5} rad, max {worst:.5} rad"
+        );
+        assert!(mean < 0.003, "mean tracking error {mean}");
+        assert!(worst < 0.01, "max tracking error {worst}");
     }
-    let mean = sum / count as f64;
-    eprintln!(
-        "tracking error 0.15 s after a target change: mean {mean:.5} rad, max {worst:.5} rad"
-    );
-    assert!(mean < 0.003, "mean tracking error {mean}");
-    assert!(worst < 0.01, "max tracking error {worst}");
 }
 
 #[test]
 fn ten_seconds_of_random_targets_with_table_and_object_stay_finite() {
-    let (model, mut w) = world();
-    reset_palm_hold(&mut w, 0.3).unwrap();
-    let mut rng = Xorshift::new(11);
-    let limits = model.dof_limits();
-    for step in 0..334 {
-        if step % 5 == 0 {
-            // Random targets on every coordinate, wrist included (±5 cm, ±0.5 rad around the start).
-            let mut t = random_finger_targets(&model, &mut rng);
-            for (i, v) in t.iter_mut().enumerate().take(6) {
-                let span = if i < 3 { 0.05 } else { 0.5 };
-                *v = (rng.uniform() * 2.0 - 1.0) * span;
-                *v = v.clamp(limits[i][0], limits[i][1]);
+    for kind in KINDS {
+        let (model, mut w) = world(kind);
+        reset_palm_hold(&mut w, 0.3).unwrap();
+        let mut rng = Xorshift::new(11);
+        let limits = model.dof_limits();
+        for step in 0..334 {
+            if step % 5 == 0 {
+                // Random targets on every coordinate, wrist included (±5 cm, ±0.5 rad around the start).
+                let mut t = random_finger_targets(&model, &mut rng);
+                for (i, v) in t.iter_mut().enumerate().take(6) {
+                    let span = if i < 3 { 0.05 } else { 0.5 };
+                    *v = (rng.uniform() * 2.0 - 1.0) * span;
+                    *v = v.clamp(limits[i][0], limits[i][1]);
+                }
+                w.set_targets(&t).unwrap();
             }
-            w.set_targets(&t).unwrap();
+            w.step_control()
+                .unwrap_or_else(|e| panic!("step {step}: {e}"));
         }
-        w.step_control()
-            .unwrap_or_else(|e| panic!("step {step}: {e}"));
-    }
-    let q = w.q();
-    for (i, v) in q.iter().enumerate() {
-        assert!(v.is_finite());
-        assert!(
-            *v >= limits[i][0] - 0.05 && *v <= limits[i][1] + 0.05,
-            "coordinate {i} = {v} far outside its limits"
-        );
+        let q = w.q();
+        for (i, v) in q.iter().enumerate() {
+            assert!(v.is_finite());
+            assert!(
+                *v >= limits[i][0] - 0.05 && *v <= limits[i][1] + 0.05,
+                "coordinate {i} = {v} far outside its limits"
+            );
+        }
     }
 }
 
-fn lift_and_hold(mass: f64) -> (f64, f64) {
-    let (model, mut w) = world();
+fn lift_and_hold(kind: ArticulationKind, mass: f64) -> (f64, f64) {
+    let (model, mut w) = world(kind);
     reset_palm_hold(&mut w, mass).unwrap();
     let z0 = w.object_state().unwrap().position[2];
     // Test-mode wrist control: translation gain 500 and a feed-forward of 10 × mass upward.
@@ -106,168 +121,186 @@ fn lift_and_hold(mass: f64) -> (f64, f64) {
 
 #[test]
 fn lifts_and_holds_a_0_3_kg_box_for_3_s() {
-    let (lift, drift) = lift_and_hold(0.3);
-    eprintln!("0.3 kg: lifted {lift:.4} m, drift over 3 s {drift:.4} m");
-    assert!(lift > 0.09, "lifted only {lift} m");
-    assert!(drift.abs() < 0.01, "drifted {drift} m while holding");
+    for kind in KINDS {
+        let (lift, drift) = lift_and_hold(kind, 0.3);
+        eprintln!("{kind:?} 0.3 kg: lifted {lift:.4} m, drift over 3 s {drift:.4} m");
+        assert!(lift > 0.09, "{kind:?}: lifted only {lift} m");
+        assert!(
+            drift.abs() < 0.01,
+            "{kind:?}: drifted {drift} m while holding"
+        );
+    }
 }
 
 #[test]
 fn lifts_and_holds_a_0_9_kg_box_for_3_s() {
-    let (lift, drift) = lift_and_hold(0.9);
-    eprintln!("0.9 kg: lifted {lift:.4} m, drift over 3 s {drift:.4} m");
-    assert!(lift > 0.09, "lifted only {lift} m");
-    assert!(drift.abs() < 0.01, "drifted {drift} m while holding");
+    for kind in KINDS {
+        let (lift, drift) = lift_and_hold(kind, 0.9);
+        eprintln!("{kind:?} 0.9 kg: lifted {lift:.4} m, drift over 3 s {drift:.4} m");
+        assert!(lift > 0.09, "{kind:?}: lifted only {lift} m");
+        assert!(
+            drift.abs() < 0.01,
+            "{kind:?}: drifted {drift} m while holding"
+        );
+    }
 }
 
 #[test]
 fn reset_gives_bit_identical_trajectories() {
-    let (model, mut w) = world();
-    let run = |w: &mut HandWorld| {
-        reset_palm_hold(w, 0.3).unwrap();
-        let mut rng = Xorshift::new(3);
-        let mut trace = Vec::new();
-        for s in 0..30 {
-            if s % 5 == 0 {
-                w.set_targets(&random_finger_targets(&model, &mut rng))
-                    .unwrap();
+    for kind in KINDS {
+        let (model, mut w) = world(kind);
+        let run = |w: &mut HandWorld| {
+            reset_palm_hold(w, 0.3).unwrap();
+            let mut rng = Xorshift::new(3);
+            let mut trace = Vec::new();
+            for s in 0..30 {
+                if s % 5 == 0 {
+                    w.set_targets(&random_finger_targets(&model, &mut rng))
+                        .unwrap();
+                }
+                w.step_control().unwrap();
+                trace.extend(w.q());
+                trace.extend(w.object_state().unwrap().position);
             }
-            w.step_control().unwrap();
-            trace.extend(w.q());
-            trace.extend(w.object_state().unwrap().position);
-        }
-        trace
-    };
-    let a = run(&mut w);
-    // Disturb the world in between, then reset and replay.
-    w.set_targets(&vec![0.3; 51]).unwrap();
-    w.step_control().unwrap();
-    let b = run(&mut w);
-    assert_eq!(a.len(), b.len());
-    assert!(
-        a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
-        "trajectories differ after reset"
-    );
-    // A fresh world gives the same trajectory too.
-    let (_, mut w2) = world();
-    let c = run(&mut w2);
-    assert!(
-        a.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()),
-        "a new world differs"
-    );
+            trace
+        };
+        let a = run(&mut w);
+        // Disturb the world in between, then reset and replay.
+        w.set_targets(&vec![0.3; 51]).unwrap();
+        w.step_control().unwrap();
+        let b = run(&mut w);
+        assert_eq!(a.len(), b.len());
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "trajectories differ after reset"
+        );
+        // A fresh world gives the same trajectory too.
+        let (_, mut w2) = world(kind);
+        let c = run(&mut w2);
+        assert!(
+            a.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "a new world differs"
+        );
+    }
 }
 
 #[test]
 fn reset_restores_the_state_it_was_given() {
-    let (model, mut w) = world();
-    w.set_object(None);
-    let mut rng = Xorshift::new(5);
-    let q = random_finger_targets(&model, &mut rng);
-    let qd: Vec<f64> = (0..51).map(|i| 0.01 * i as f64).collect();
-    w.reset(
-        &palm_up_base(),
-        &HandState {
-            q: q.clone(),
-            qd: qd.clone(),
-        },
-        None,
-    )
-    .unwrap();
-    for (a, b) in w.q().iter().zip(&q) {
-        assert!((a - b).abs() < 1e-6);
-    }
-    for (a, b) in w.qd().iter().zip(&qd) {
-        assert!((a - b).abs() < 1e-6);
-    }
-    // Keypoints from the simulator equal f64 forward kinematics at the same state.
-    let kin = dgrasp::sim::kinematics::Kinematics::new(&model);
-    let fk = kin.keypoints(&palm_up_base(), &q);
-    for (p, r) in w.keypoints().iter().zip(&fk) {
-        assert!((p - r).norm() < 1e-5, "sim keypoint {p} vs FK {r}");
+    for kind in KINDS {
+        let (model, mut w) = world(kind);
+        w.set_object(None);
+        let mut rng = Xorshift::new(5);
+        let q = random_finger_targets(&model, &mut rng);
+        let qd: Vec<f64> = (0..51).map(|i| 0.01 * i as f64).collect();
+        w.reset(
+            &palm_up_base(),
+            &HandState {
+                q: q.clone(),
+                qd: qd.clone(),
+            },
+            None,
+        )
+        .unwrap();
+        for (a, b) in w.q().iter().zip(&q) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        for (a, b) in w.qd().iter().zip(&qd) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        // Keypoints from the simulator equal f64 forward kinematics at the same state.
+        let kin = dgrasp::sim::kinematics::Kinematics::new(&model);
+        let fk = kin.keypoints(&palm_up_base(), &q);
+        for (p, r) in w.keypoints().iter().zip(&fk) {
+            assert!((p - r).norm() < 1e-5, "sim keypoint {p} vs FK {r}");
+        }
     }
 }
 
 #[test]
 fn contacts_report_palm_touching_and_table_contact() {
-    let (model, mut w) = world();
-    reset_palm_hold(&mut w, 0.3).unwrap();
-    w.set_targets(&palm_hold_targets(&model, 0.7)).unwrap();
-    for _ in 0..10 {
-        w.step_control().unwrap();
-    }
-    let c = w.contacts().clone();
-    assert!(c.touching[0], "the palm should touch the box resting on it");
-    assert!(c.impulse[0] > 0.0, "the palm carries the box's weight");
-    // Weight over one physics step ≈ m g dt (the palm carries most of it).
-    let weight_impulse = 0.3 * 9.81 * w.config().dt;
-    assert!(
-        c.impulse.iter().sum::<f64>() > 0.5 * weight_impulse,
-        "{:?} vs {weight_impulse}",
-        c.impulse
-    );
-    assert!(!c.object_touches_table);
+    for kind in KINDS {
+        let (model, mut w) = world(kind);
+        reset_palm_hold(&mut w, 0.3).unwrap();
+        w.set_targets(&palm_hold_targets(&model, 0.7)).unwrap();
+        for _ in 0..10 {
+            w.step_control().unwrap();
+        }
+        let c = w.contacts().clone();
+        assert!(c.touching[0], "the palm should touch the box resting on it");
+        assert!(c.impulse[0] > 0.0, "the palm carries the box's weight");
+        // Weight over one physics step ≈ m g dt (the palm carries most of it).
+        let weight_impulse = 0.3 * 9.81 * w.config().dt;
+        assert!(
+            c.impulse.iter().sum::<f64>() > 0.5 * weight_impulse,
+            "{:?} vs {weight_impulse}",
+            c.impulse
+        );
+        assert!(!c.object_touches_table);
 
-    // A box resting on the table touches it, and the distant hand touches nothing.
-    let spec = ObjectSpec {
-        geometry: ObjectGeometry::Box {
-            size: [0.05, 0.05, 0.05],
-        },
-        mass: 0.2,
-        inertia: ObjectInertia::Identity,
-    };
-    w.set_object(Some(&spec));
-    let obj = ObjectState::at_rest([0.5, 0.0, TABLE_TOP_Z + 0.025], [1.0, 0.0, 0.0, 0.0]);
-    w.reset(
-        &palm_up_base(),
-        &HandState {
-            q: vec![0.0; 51],
-            qd: vec![0.0; 51],
-        },
-        Some(&obj),
-    )
-    .unwrap();
-    for _ in 0..5 {
-        w.step_control().unwrap();
-    }
-    assert!(w.contacts().object_touches_table);
-    assert!(w.contacts().touching.iter().all(|t| !t));
+        // A box resting on the table touches it, and the distant hand touches nothing.
+        let spec = ObjectSpec {
+            geometry: ObjectGeometry::Box {
+                size: [0.05, 0.05, 0.05],
+            },
+            mass: 0.2,
+            inertia: ObjectInertia::Identity,
+        };
+        w.set_object(Some(&spec));
+        let obj = ObjectState::at_rest([0.5, 0.0, TABLE_TOP_Z + 0.025], [1.0, 0.0, 0.0, 0.0]);
+        w.reset(
+            &palm_up_base(),
+            &HandState {
+                q: vec![0.0; 51],
+                qd: vec![0.0; 51],
+            },
+            Some(&obj),
+        )
+        .unwrap();
+        for _ in 0..5 {
+            w.step_control().unwrap();
+        }
+        assert!(w.contacts().object_touches_table);
+        assert!(w.contacts().touching.iter().all(|t| !t));
 
-    // Lowering the table lets the object fall away.
-    w.set_table_lowered(true);
-    for _ in 0..10 {
-        w.step_control().unwrap();
+        // Lowering the table lets the object fall away.
+        w.set_table_lowered(true);
+        for _ in 0..10 {
+            w.step_control().unwrap();
+        }
+        assert!(w.object_state().unwrap().position[2] < TABLE_TOP_Z - 0.1);
     }
-    assert!(w.object_state().unwrap().position[2] < TABLE_TOP_Z - 0.1);
 }
 
 #[test]
 fn non_finite_inputs_are_refused_with_the_coordinate() {
-    let (_, mut w) = world();
-    reset_free(&mut w).unwrap();
-    let mut t = vec![0.0; 51];
-    t[17] = f64::NAN;
-    assert_eq!(
-        w.set_targets(&t).unwrap_err().to_string(),
-        "non-finite target at coordinate 17 (NaN)"
-    );
-    assert!(matches!(
-        w.set_targets(&[0.0; 3]),
-        Err(SimError::WrongLength {
-            expected: 51,
-            got: 3,
-            ..
-        })
-    ));
-    let bad = HandState {
-        q: vec![f64::INFINITY; 51],
-        qd: vec![0.0; 51],
-    };
-    assert!(matches!(
-        w.reset(&palm_up_base(), &bad, None),
-        Err(SimError::NonFiniteInput {
-            what: "state q",
-            index: 0,
-            ..
-        })
-    ));
+    for kind in KINDS {
+        let (_, mut w) = world(kind);
+        reset_free(&mut w).unwrap();
+        let mut t = vec![0.0; 51];
+        t[17] = f64::NAN;
+        assert_eq!(
+            w.set_targets(&t).unwrap_err().to_string(),
+            "non-finite target at coordinate 17 (NaN)"
+        );
+        assert!(matches!(
+            w.set_targets(&[0.0; 3]),
+            Err(SimError::WrongLength {
+                expected: 51,
+                got: 3,
+                ..
+            })
+        ));
+        let bad = HandState {
+            q: vec![f64::INFINITY; 51],
+            qd: vec![0.0; 51],
+        };
+        assert!(matches!(
+            w.reset(&palm_up_base(), &bad, None),
+            Err(SimError::NonFiniteInput {
+                what: "state q",
+                index: 0,
+                ..
+            })
+        ));
+    }
 }

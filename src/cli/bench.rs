@@ -1,5 +1,6 @@
 //! `dgrasp bench …`: throughput measurements.
 
+use crate::sim::articulation::ArticulationKind;
 use crate::sim::bench::{measure, BenchScenario};
 use crate::sim::hand_model::HandModel;
 use crate::sim::world::SimConfig;
@@ -22,6 +23,10 @@ pub enum BenchCommand {
         /// Also write the results as JSON to this file.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Articulation: `fast` (default settings) or `reference` (52-link multibody with the
+        /// reference's dt 2.22 ms × 13).
+        #[arg(long, value_enum, default_value_t = ArticulationKind::Fast)]
+        sim_model: ArticulationKind,
     },
 }
 
@@ -32,14 +37,19 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             steps,
             threads,
             json,
+            sim_model,
         } => {
             let model = HandModel::builtin_mano();
-            let config = SimConfig::default();
+            let config = match sim_model {
+                ArticulationKind::Fast => SimConfig::fast(),
+                ArticulationKind::Reference => SimConfig::reference(),
+            };
             let all = threads
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let mut report = serde_json::Map::new();
             println!(
-                "simulator: dt {} s × {} substeps, {} solver iteration(s), {} PGS pass(es)",
+                "simulator: {:?} articulation, dt {} s × {} substeps, {} solver iteration(s), {} PGS pass(es)",
+                config.articulation,
                 config.dt,
                 config.substeps,
                 config.solver_iterations,

@@ -11,6 +11,7 @@
 use crate::sim::convert::pose_from_iso;
 use crate::sim::hand_geometry::link_shape;
 use crate::sim::hand_model::{HandModel, Inertial, JointKind};
+use crate::sim::kinematics::Kinematics;
 use crate::sim::rotation::{isometry_from_xyz_rpy, rpy_to_matrix};
 use nalgebra::{Isometry3, Matrix3, Point3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
@@ -22,30 +23,103 @@ pub const GROUP_STATIC: Group = Group::GROUP_2;
 /// Collision group of the object.
 pub const GROUP_OBJECT: Group = Group::GROUP_3;
 
-/// Where one model coordinate lives in the multibody.
+/// Which rapier articulation represents the hand.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ArticulationKind {
+    /// One multibody, one link per movable joint (52 for MANO): straightforward and slow.
+    Reference,
+    /// Split: the wrist is one multibody (6 unit joints); each finger is its own multibody of
+    /// ball joints (one per x-y-z revolute triple of the description) on a dynamic finger base
+    /// welded to the palm by an impulse fixed joint. Measured in `docs/sim-design.md`.
+    Fast,
+}
+
+/// Where one model coordinate lives in the rapier multibodies.
 #[derive(Clone, Copy, Debug)]
 pub struct DofSlot {
+    /// The multibody holding the coordinate.
+    pub multibody: MultibodyIndex,
     /// Link index inside the multibody.
     pub link: usize,
-    /// Spatial axis of the joint (0..3 linear, 3..6 angular).
+    /// Spatial axis of the joint (0..3 linear, 3..6 angular; a ball's x, y, z component).
     pub axis: usize,
     /// Index into the multibody's generalized velocity vector.
     pub velocity_index: usize,
     /// Whether the coordinate is a translation (m) rather than a rotation (rad).
     pub prismatic: bool,
+    /// The ball joint (index into [`HandArticulation::balls`]) when the coordinate is one of
+    /// its three Euler angles.
+    pub ball: Option<usize>,
+}
+
+/// A 3-DoF ball joint standing for three revolute joints about x, y, z (fast articulation). Its
+/// rotation is read back as intrinsic XYZ Euler angles, the model's coordinates.
+#[derive(Clone, Copy, Debug)]
+pub struct BallJoint {
+    /// The multibody holding the joint.
+    pub multibody: MultibodyIndex,
+    /// Link index inside the multibody.
+    pub link: usize,
+    /// Index of its first angular velocity component in the generalized velocity vector.
+    pub velocity_index: usize,
+    /// The model coordinates of its x, y, z angles.
+    pub dofs: [usize; 3],
+}
+
+/// A finger base of the fast articulation: the dynamic root of one finger multibody, welded to
+/// the palm body.
+#[derive(Clone, Copy, Debug)]
+pub struct FingerBase {
+    /// Its body.
+    pub body: RigidBodyHandle,
+    /// Its multibody.
+    pub multibody: MultibodyIndex,
+    /// Its frame in the palm body frame (at the palm's centre of mass).
+    pub in_palm: Isometry3<f64>,
+}
+
+/// Where a model link is, relative to the simulated bodies.
+#[derive(Clone, Copy, Debug)]
+pub enum LinkPlacement {
+    /// Rigidly in a body (index into [`HandArticulation::bodies`]) at this frame.
+    InBody(usize, Isometry3<f64>),
+    /// An intermediate link of a ball joint's revolute triple: after its x rotation
+    /// (`axes` = 1) or after x and y (`axes` = 2). Its pose follows from the ball body's pose
+    /// and the joint's Euler angles.
+    BallPartial {
+        /// The ball's body.
+        body: usize,
+        /// Index into [`HandArticulation::balls`].
+        ball: usize,
+        /// How many of the x, y rotations the link carries.
+        axes: usize,
+    },
 }
 
 /// The hand as built in a rapier world.
 #[derive(Clone, Debug)]
 pub struct HandArticulation {
+    /// Which articulation this is.
+    pub kind: ArticulationKind,
     /// The fixed base body (the model's root link).
     pub base: RigidBodyHandle,
-    /// Bodies, one per group of links joined by fixed joints; index 0 is the base.
+    /// Bodies; index 0 is the base.
     pub bodies: Vec<RigidBodyHandle>,
-    /// Per model link: its body index and its frame in that body's frame.
-    pub link_in_body: Vec<(usize, Isometry3<f64>)>,
-    /// Per model coordinate: where it lives in the multibody.
+    /// Per model link: where it is.
+    pub placements: Vec<LinkPlacement>,
+    /// Per model coordinate: where it lives.
     pub dofs: Vec<DofSlot>,
+    /// Ball joints (fast articulation only).
+    pub balls: Vec<BallJoint>,
+    /// Every multibody of the hand; the first is the one rooted at the base.
+    pub multibodies: Vec<MultibodyIndex>,
+    /// Finger bases (fast articulation only).
+    pub finger_bases: Vec<FingerBase>,
+    /// The body the fingers attach to (index into `bodies`).
+    pub palm: usize,
     /// Per contact link: its colliders.
     pub contact_colliders: Vec<Vec<ColliderHandle>>,
     /// Every hand collider.
@@ -63,65 +137,202 @@ pub struct HandMaterial {
     pub restitution: f32,
 }
 
-/// Inserts the hand into the given sets with the base at `base_pose` (world frame).
+/// Weightless ballast (kg) that makes the fast articulation's welds stiff: shaped like the palm,
+/// half on the palm body, half over the finger bases (`docs/sim-design.md`).
+pub const WELD_BALLAST_KG: f64 = 0.25;
+/// Share of the ballast on the palm body; the rest is split evenly over the finger bases.
+pub const PALM_MASS_SHARE: f64 = 0.5;
+
+/// What joins a body to its parent.
+#[derive(Clone, Copy, Debug)]
+enum BodyJoint {
+    Root,
+    Unit(usize),
+    Ball([usize; 3]),
+    FingerBase,
+}
+
+/// Inserts the hand into the given sets with the base at `base_pose` (world frame). The fast
+/// articulation needs the description's first six coordinates to be the wrist and every later
+/// one to belong to an x-y-z revolute triple with coincident origins (the MANO layout); other
+/// descriptions get an error naming the joint.
+#[allow(clippy::too_many_arguments)]
 pub fn build_hand(
     model: &HandModel,
+    kind: ArticulationKind,
     base_pose: &Isometry3<f64>,
     material: HandMaterial,
     bodies: &mut RigidBodySet,
     colliders: &mut ColliderSet,
+    impulse_joints: &mut ImpulseJointSet,
     multibodies: &mut MultibodyJointSet,
-) -> HandArticulation {
+) -> Result<HandArticulation, String> {
     let n_links = model.links.len();
     let root = model.root_link();
-    // Group links: a movable joint's child starts a new body, a fixed child joins its parent's.
-    let mut link_in_body: Vec<Option<(usize, Isometry3<f64>)>> = vec![None; n_links];
-    link_in_body[root] = Some((0, Isometry3::identity()));
-    let mut body_joint: Vec<Option<usize>> = vec![None];
+    let fast = kind == ArticulationKind::Fast;
+    let triples = if fast {
+        ball_triples(model)?
+    } else {
+        Vec::new()
+    };
+
+    // 1. Group links into bodies.
+    let mut placements: Vec<Option<LinkPlacement>> = vec![None; n_links];
+    placements[root] = Some(LinkPlacement::InBody(0, Isometry3::identity()));
+    let mut body_joint = vec![BodyJoint::Root];
+    let mut palm = 0;
+    let mut dof = 0;
+    let mut consumed = vec![false; model.joints.len()];
+    let mut n_balls = 0;
     for (ji, j) in model.joints.iter().enumerate() {
+        if consumed[ji] {
+            continue;
+        }
         let p = model.link_index(&j.parent).expect("validated");
         let c = model.link_index(&j.child).expect("validated");
-        let (pb, p_in_b) = link_in_body[p].expect("parent listed first (validated)");
+        let Some(LinkPlacement::InBody(pb, p_in_b)) = placements[p] else {
+            return Err(format!(
+                "joint '{}': its parent link is inside a ball joint's revolute triple",
+                j.name
+            ));
+        };
         if j.kind == JointKind::Fixed {
             let origin = isometry_from_xyz_rpy(j.origin.xyz, j.origin.rpy);
-            link_in_body[c] = Some((pb, p_in_b * origin));
+            placements[c] = Some(LinkPlacement::InBody(pb, p_in_b * origin));
+            continue;
+        }
+        if fast && dof >= 6 {
+            let Some(t) = triples.iter().find(|t| t[0] == ji).copied() else {
+                return Err(format!(
+                    "joint '{}': the fast articulation needs x-y-z revolute triples after the wrist",
+                    j.name
+                ));
+            };
+            if pb == palm {
+                body_joint.push(BodyJoint::FingerBase);
+            }
+            body_joint.push(BodyJoint::Ball(t));
+            let b = body_joint.len() - 1;
+            let links: Vec<usize> = t
+                .iter()
+                .map(|&k| model.link_index(&model.joints[k].child).expect("validated"))
+                .collect();
+            placements[links[0]] = Some(LinkPlacement::BallPartial {
+                body: b,
+                ball: n_balls,
+                axes: 1,
+            });
+            placements[links[1]] = Some(LinkPlacement::BallPartial {
+                body: b,
+                ball: n_balls,
+                axes: 2,
+            });
+            placements[links[2]] = Some(LinkPlacement::InBody(b, Isometry3::identity()));
+            consumed[t[1]] = true;
+            consumed[t[2]] = true;
+            n_balls += 1;
+            dof += 3;
         } else {
-            body_joint.push(Some(ji));
-            link_in_body[c] = Some((body_joint.len() - 1, Isometry3::identity()));
+            body_joint.push(BodyJoint::Unit(ji));
+            placements[c] = Some(LinkPlacement::InBody(
+                body_joint.len() - 1,
+                Isometry3::identity(),
+            ));
+            dof += 1;
+            if dof == 6 {
+                palm = body_joint.len() - 1;
+            }
         }
     }
-    let link_in_body: Vec<(usize, Isometry3<f64>)> = link_in_body
+    let placements: Vec<LinkPlacement> = placements
         .into_iter()
         .map(|l| l.expect("every link reached"))
         .collect();
     let n_bodies = body_joint.len();
 
-    // Mass properties and colliders per body.
+    // 2. Mass properties per body. Links inside a ball triple join the ball body at their
+    //    q = 0 frame (coincident origins: identity).
     let mut body_mass: Vec<Vec<(Isometry3<f64>, Inertial)>> = vec![Vec::new(); n_bodies];
     for (li, link) in model.links.iter().enumerate() {
         if let Some(inertial) = &link.inertial {
-            let (b, l_in_b) = link_in_body[li];
+            let (b, l_in_b) = match placements[li] {
+                LinkPlacement::InBody(b, l) => (b, l),
+                LinkPlacement::BallPartial { body, .. } => (body, Isometry3::identity()),
+            };
             body_mass[b].push((l_in_b, *inertial));
         }
     }
+    let mut base_in_palm = Isometry3::identity();
+    if fast {
+        // The welds need heavy enough finger bases (design notes: 2 g bases let them open by
+        // millimetres). The reference's masses stay where they are (its 0.25 kg palm sits on
+        // the x slider, so it loads only the x translation); the palm body and the finger
+        // bases get a weightless ballast shaped like the palm (its inertial scaled to
+        // `WELD_BALLAST_KG`), half on the palm and half over the bases, all at the palm's centre
+        // of mass. It adds inertia, not weight.
+        let kin = Kinematics::new(model);
+        let poses0 = kin.link_poses(&Isometry3::identity(), &vec![0.0; kin.num_dofs()]);
+        let palm_link = (0..n_links)
+            .find(|&l| matches!(placements[l], LinkPlacement::InBody(b, _) if b == palm))
+            .expect("the palm body holds a link");
+        let LinkPlacement::InBody(_, palm_link_in_body) = placements[palm_link] else {
+            unreachable!()
+        };
+        let palm_frame0 = poses0[palm_link] * palm_link_in_body.inverse();
+        let mut template = Vec::new();
+        for (li, link) in model.links.iter().enumerate() {
+            if let (Some(inertial), LinkPlacement::InBody(b, _)) = (&link.inertial, placements[li])
+            {
+                if b >= 1 && b <= palm {
+                    template.push((palm_frame0.inverse() * poses0[li], *inertial));
+                }
+            }
+        }
+        let template_mass: f64 = template.iter().map(|(_, i)| i.mass).sum();
+        if template_mass <= 0.0 {
+            return Err("the fast articulation needs a palm mass in the wrist chain".into());
+        }
+        let n_bases = body_joint
+            .iter()
+            .filter(|j| matches!(j, BodyJoint::FingerBase))
+            .count()
+            .max(1);
+        let com = composite_com(&template);
+        base_in_palm = Isometry3::translation(com.x, com.y, com.z);
+        let ballast = WELD_BALLAST_KG / template_mass;
+        body_mass[palm].extend(scaled(&template, ballast * PALM_MASS_SHARE));
+        let base_share = ballast * (1.0 - PALM_MASS_SHARE) / n_bases as f64;
+        for (b, j) in body_joint.iter().enumerate() {
+            if matches!(j, BodyJoint::FingerBase) {
+                let in_base: Vec<_> = template
+                    .iter()
+                    .map(|(l, i)| (base_in_palm.inverse() * l, *i))
+                    .collect();
+                body_mass[b] = scaled(&in_base, base_share);
+            }
+        }
+    }
 
-    // Body world poses at q = 0 (the multibody's forward kinematics moves them later).
+    // 3. Bodies at the base pose (forward kinematics moves them later).
     let mut handles = Vec::with_capacity(n_bodies);
     for (b, joint) in body_joint.iter().enumerate() {
-        let builder = if joint.is_none() {
+        let builder = if matches!(joint, BodyJoint::Root) {
             RigidBodyBuilder::fixed()
         } else {
             // A sleeping hand would ignore new targets.
             RigidBodyBuilder::dynamic().can_sleep(false)
         };
-        let mprops = combined_mass_properties(&body_mass[b]);
+        // The ballast of the fast articulation is weightless (see above).
+        let weightless = fast && (b == palm || matches!(joint, BodyJoint::FingerBase));
         let rb = builder
+            .gravity_scale(if weightless { 0.0 } else { 1.0 })
             .pose(pose_from_iso(base_pose))
-            .additional_mass_properties(mprops)
+            .additional_mass_properties(combined_mass_properties(&body_mass[b]))
             .build();
         handles.push(bodies.insert(rb));
     }
 
+    // 4. Colliders.
     let groups = InteractionGroups::new(
         GROUP_HAND,
         GROUP_STATIC | GROUP_OBJECT,
@@ -130,7 +341,16 @@ pub fn build_hand(
     let mut link_colliders: Vec<Vec<ColliderHandle>> = vec![Vec::new(); n_links];
     let mut all_colliders = Vec::new();
     for (li, link) in model.links.iter().enumerate() {
-        let (b, l_in_b) = link_in_body[li];
+        let (b, l_in_b) = match placements[li] {
+            LinkPlacement::InBody(b, l) => (b, l),
+            LinkPlacement::BallPartial { .. } if link.collisions.is_empty() => continue,
+            LinkPlacement::BallPartial { .. } => {
+                return Err(format!(
+                    "link '{}': collision shapes inside a ball joint's triple are not supported",
+                    link.name
+                ))
+            }
+        };
         for col in &link.collisions {
             let shape_frame = l_in_b * isometry_from_xyz_rpy(col.origin.xyz, col.origin.rpy);
             // Mesh collision on the hand is not supported by the reference either (capsules).
@@ -151,66 +371,151 @@ pub fn build_hand(
         }
     }
 
-    // Multibody joints, in model order (parents first).
-    let mut dofs = Vec::new();
+    // 5. Joints, in model order (parents first). Slots are resolved to multibody links after.
+    let mut slot_body: Vec<(usize, usize, bool, Option<usize>)> = Vec::new(); // (body, axis, prismatic, ball)
     let mut passive_damping = Vec::new();
-    for (b, joint) in body_joint.iter().enumerate().skip(1) {
-        let ji = joint.expect("non-base body has a joint");
-        let j = &model.joints[ji];
-        let parent_link = model.link_index(&j.parent).expect("validated");
-        let (pb, p_in_b) = link_in_body[parent_link];
-        let origin = isometry_from_xyz_rpy(j.origin.xyz, j.origin.rpy);
-        let align = align_x_to(Vector3::from(j.axis));
-        let frame1 = p_in_b * origin * align;
-        let frame2 = align;
-        let (mask, axis_enum, axis_index) = match j.kind {
-            JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX, 3),
-            JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX, 0),
-            JointKind::Fixed => unreachable!("fixed joints merge bodies"),
-        };
-        let generic = GenericJointBuilder::new(mask)
-            .local_frame1(pose_from_iso(&frame1))
-            .local_frame2(pose_from_iso(&frame2))
-            .limits(axis_enum, [j.limits[0] as f32, j.limits[1] as f32])
-            .contacts_enabled(false)
-            .build();
-        multibodies
-            .insert(handles[pb], handles[b], generic, true)
-            .expect("tree joints never close a loop");
-        dofs.push(DofSlot {
-            link: 0,
-            axis: axis_index,
-            velocity_index: 0,
-            prismatic: j.kind == JointKind::Prismatic,
-        });
-        passive_damping.push(j.damping);
+    let mut balls_body = Vec::new();
+    let mut bases_body = Vec::new();
+    for (b, joint) in body_joint.iter().enumerate() {
+        match *joint {
+            BodyJoint::Root => {}
+            BodyJoint::FingerBase => {
+                let weld = FixedJointBuilder::new()
+                    .local_frame1(pose_from_iso(&base_in_palm))
+                    .local_frame2(Pose::IDENTITY)
+                    .contacts_enabled(false)
+                    .build();
+                impulse_joints.insert(handles[palm], handles[b], weld, true);
+                bases_body.push(b);
+            }
+            BodyJoint::Unit(ji) => {
+                let j = &model.joints[ji];
+                let parent_link = model.link_index(&j.parent).expect("validated");
+                let LinkPlacement::InBody(pb, p_in_b) = placements[parent_link] else {
+                    unreachable!("checked while grouping")
+                };
+                let origin = isometry_from_xyz_rpy(j.origin.xyz, j.origin.rpy);
+                let align = align_x_to(Vector3::from(j.axis));
+                let (mask, axis_enum, axis_index) = match j.kind {
+                    JointKind::Revolute => {
+                        (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX, 3)
+                    }
+                    JointKind::Prismatic => {
+                        (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX, 0)
+                    }
+                    JointKind::Fixed => unreachable!("fixed joints merge bodies"),
+                };
+                let generic = GenericJointBuilder::new(mask)
+                    .local_frame1(pose_from_iso(&(p_in_b * origin * align)))
+                    .local_frame2(pose_from_iso(&align))
+                    .limits(axis_enum, [j.limits[0] as f32, j.limits[1] as f32])
+                    .contacts_enabled(false)
+                    .build();
+                multibodies
+                    .insert(handles[pb], handles[b], generic, true)
+                    .expect("tree joints never close a loop");
+                slot_body.push((b, axis_index, j.kind == JointKind::Prismatic, None));
+                passive_damping.push(j.damping);
+            }
+            BodyJoint::Ball(t) => {
+                let j = &model.joints[t[0]];
+                let parent_link = model.link_index(&j.parent).expect("validated");
+                let LinkPlacement::InBody(pb, p_in_b) = placements[parent_link] else {
+                    unreachable!("checked while grouping")
+                };
+                // A finger's first ball hangs from its base (the body just before it).
+                let (parent_body, frame1) = if pb == palm {
+                    (b - 1, base_in_palm.inverse() * p_in_b)
+                } else {
+                    (pb, p_in_b)
+                };
+                let origin = isometry_from_xyz_rpy(j.origin.xyz, j.origin.rpy);
+                let ball = GenericJointBuilder::new(JointAxesMask::LOCKED_SPHERICAL_AXES)
+                    .local_frame1(pose_from_iso(&(frame1 * origin)))
+                    .local_frame2(Pose::IDENTITY)
+                    .contacts_enabled(false)
+                    .build();
+                multibodies
+                    .insert(handles[parent_body], handles[b], ball, true)
+                    .expect("tree joints never close a loop");
+                let index = balls_body.len();
+                balls_body.push((b, t));
+                for (k, &ji) in t.iter().enumerate() {
+                    slot_body.push((b, 3 + k, false, Some(index)));
+                    passive_damping.push(model.joints[ji].damping);
+                }
+            }
+        }
     }
 
-    // Resolve multibody link ids and velocity indices now that every joint exists.
-    let mb_index = multibodies
-        .rigid_body_link(handles[0])
-        .expect("base is in the multibody")
-        .multibody;
-    {
+    // Resolve multibody links and velocity indices now that every joint exists. A fixed root
+    // reports 6 DoF until the first forward kinematics: run it before reading indices.
+    let mut mb_list: Vec<MultibodyIndex> = Vec::new();
+    for &h in std::iter::once(&handles[0]).chain(bases_body.iter().map(|&b| &handles[b])) {
+        let idx = multibodies
+            .rigid_body_link(h)
+            .expect("root is in a multibody")
+            .multibody;
         let mb = multibodies
-            .get_multibody_mut(mb_index)
+            .get_multibody_mut(idx)
             .expect("multibody exists");
-        // A fixed root reports 6 DoF until the first forward kinematics: run it before reading
-        // velocity indices.
         mb.forward_kinematics(bodies, true);
-        for (k, h) in handles.iter().enumerate().skip(1) {
-            let link_id = mb
-                .links()
-                .position(|l| l.rigid_body_handle() == *h)
-                .expect("body is a link");
-            let link = mb.link(link_id).expect("link exists");
-            dofs[k - 1].link = link_id;
-            dofs[k - 1].velocity_index = link.assembly_id();
-        }
         // rapier gives every angular DoF a default damping of 0.1: the PD sets its own.
         mb.damping_mut().fill(0.0);
         mb.set_self_contacts_enabled(false);
+        mb_list.push(idx);
     }
+    let locate = |h: RigidBodyHandle| {
+        let l = multibodies
+            .rigid_body_link(h)
+            .expect("body is a multibody link");
+        let mb = multibodies
+            .get_multibody(l.multibody)
+            .expect("multibody exists");
+        (
+            l.multibody,
+            l.id,
+            mb.link(l.id).expect("link exists").assembly_id(),
+        )
+    };
+    let dofs = slot_body
+        .iter()
+        .map(|&(b, axis, prismatic, ball)| {
+            let (multibody, link, assembly) = locate(handles[b]);
+            DofSlot {
+                multibody,
+                link,
+                axis,
+                velocity_index: assembly + if ball.is_some() { axis - 3 } else { 0 },
+                prismatic,
+                ball,
+            }
+        })
+        .collect();
+    let mut dof_of_joint = std::collections::HashMap::new();
+    for (k, &j) in model.dof_joints().iter().enumerate() {
+        dof_of_joint.insert(j, k);
+    }
+    let balls = balls_body
+        .iter()
+        .map(|&(b, t)| {
+            let (multibody, link, velocity_index) = locate(handles[b]);
+            BallJoint {
+                multibody,
+                link,
+                velocity_index,
+                dofs: t.map(|j| dof_of_joint[&j]),
+            }
+        })
+        .collect();
+    let finger_bases = bases_body
+        .iter()
+        .map(|&b| FingerBase {
+            body: handles[b],
+            multibody: locate(handles[b]).0,
+            in_palm: base_in_palm,
+        })
+        .collect();
 
     let contact_colliders = model
         .contact_links
@@ -218,15 +523,87 @@ pub fn build_hand(
         .map(|c| link_colliders[model.link_index(&c.link).expect("validated")].clone())
         .collect();
 
-    HandArticulation {
+    Ok(HandArticulation {
+        kind,
         base: handles[0],
         bodies: handles,
-        link_in_body,
+        placements,
         dofs,
+        balls,
+        multibodies: mb_list,
+        finger_bases,
+        palm,
         contact_colliders,
         colliders: all_colliders,
         passive_damping,
+    })
+}
+
+/// The x-y-z revolute triples after the wrist: joint indices `[x, y, z]`, each a single chain
+/// with coincident origins (the MANO layout), so one ball joint with Euler read-back is exact.
+fn ball_triples(model: &HandModel) -> Result<Vec<[usize; 3]>, String> {
+    let dof_joints = model.dof_joints();
+    let mut out = Vec::new();
+    let mut k = 6;
+    while k < dof_joints.len() {
+        if k + 2 >= dof_joints.len() {
+            return Err(format!(
+                "joint '{}': the fast articulation needs the coordinates after the wrist in x-y-z triples",
+                model.joints[dof_joints[k]].name
+            ));
+        }
+        let (j1, j2, j3) = (dof_joints[k], dof_joints[k + 1], dof_joints[k + 2]);
+        let (a, b, c) = (&model.joints[j1], &model.joints[j2], &model.joints[j3]);
+        let identity = |o: &crate::sim::hand_model::Origin| o.xyz == [0.0; 3] && o.rpy == [0.0; 3];
+        let chained = b.parent == a.child && c.parent == b.child;
+        let axes =
+            a.axis == [1.0, 0.0, 0.0] && b.axis == [0.0, 1.0, 0.0] && c.axis == [0.0, 0.0, 1.0];
+        let revolute = [a, b, c].iter().all(|j| j.kind == JointKind::Revolute);
+        let single_child =
+            |link: &str| model.joints.iter().filter(|j| j.parent == link).count() == 1;
+        let simple = chained
+            && axes
+            && revolute
+            && identity(&b.origin)
+            && identity(&c.origin)
+            && single_child(&a.child)
+            && single_child(&b.child);
+        if !simple {
+            return Err(format!(
+                "joints '{}', '{}', '{}': the fast articulation needs a chain of revolute joints about x, y, z with coincident origins",
+                a.name, b.name, c.name
+            ));
+        }
+        out.push([j1, j2, j3]);
+        k += 3;
     }
+    Ok(out)
+}
+
+/// Centre of mass of parts given in a common frame.
+fn composite_com(parts: &[(Isometry3<f64>, Inertial)]) -> Vector3<f64> {
+    let total: f64 = parts.iter().map(|(_, i)| i.mass).sum();
+    if total <= 0.0 {
+        return Vector3::zeros();
+    }
+    parts
+        .iter()
+        .map(|(l, i)| (l * Point3::from(Vector3::from(i.origin.xyz))).coords * i.mass)
+        .sum::<Vector3<f64>>()
+        / total
+}
+
+/// The same parts with mass and inertia scaled by `share`.
+fn scaled(parts: &[(Isometry3<f64>, Inertial)], share: f64) -> Vec<(Isometry3<f64>, Inertial)> {
+    parts
+        .iter()
+        .map(|(l, i)| {
+            let mut i = *i;
+            i.mass *= share;
+            i.inertia = i.inertia.map(|v| v * share);
+            (*l, i)
+        })
+        .collect()
 }
 
 /// Rotation taking the local x axis onto `axis` (identity when they coincide).

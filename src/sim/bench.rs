@@ -88,7 +88,7 @@ pub fn measure(
         .expect("thread pool");
     let mut worlds: Vec<HandWorld> = (0..threads)
         .map(|_| HandWorld::new(model, config.clone()))
-        .collect();
+        .collect::<Result<_, _>>()?;
     pool.install(|| {
         worlds
             .par_iter_mut()

@@ -6,12 +6,15 @@
 //! wrist pose (as in the reference). Object poses are world-frame position + unit quaternion.
 
 use crate::sim::articulation::{
-    build_hand, HandArticulation, HandMaterial, GROUP_HAND, GROUP_OBJECT, GROUP_STATIC,
+    build_hand, ArticulationKind, HandArticulation, HandMaterial, LinkPlacement, GROUP_HAND,
+    GROUP_OBJECT, GROUP_STATIC,
 };
 use crate::sim::convert::{glam_from_vec, iso_from_pose, pose_from_iso, vec_from_glam};
 use crate::sim::hand_model::HandModel;
+use crate::sim::kinematics::Kinematics;
 use crate::sim::object::{ObjectInertia, ObjectSpec};
-use nalgebra::{Isometry3, Point3, Vector3};
+use crate::sim::rotation::{euler_xyz_to_matrix, euler_xyz_to_quat, matrix_to_euler_xyz};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 use std::collections::HashMap;
 
@@ -50,6 +53,8 @@ impl PdGains {
 /// Simulation settings.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SimConfig {
+    /// Which rapier articulation represents the hand.
+    pub articulation: ArticulationKind,
     /// Physics step (s).
     pub dt: f64,
     /// Physics steps per control step.
@@ -75,11 +80,32 @@ pub struct SimConfig {
 }
 
 impl Default for SimConfig {
-    /// The reference's settings: dt 0.00222 s × 13 substeps (control step ≈ 0.03 s). One rapier
-    /// solver iteration: each iteration rebuilds the multibody mass matrix (measured 3.4× slower
-    /// at 4 iterations with the same holds).
+    /// The fast articulation ([`SimConfig::fast`]).
     fn default() -> Self {
+        Self::fast()
+    }
+}
+
+impl SimConfig {
+    /// The fast articulation: split wrist/finger multibodies with ball joints, dt 5 ms × 6
+    /// substeps (control step 0.03 s), one solver iteration with 32 internal PGS passes (they
+    /// keep the finger welds tight without rebuilding mass matrices; `docs/sim-design.md`).
+    pub fn fast() -> Self {
         Self {
+            articulation: ArticulationKind::Fast,
+            dt: 0.005,
+            substeps: 6,
+            internal_pgs_iterations: 32,
+            ..Self::reference()
+        }
+    }
+
+    /// The reference's settings on the straightforward 52-link articulation: dt 0.00222 s × 13
+    /// substeps (control step ≈ 0.03 s). One rapier solver iteration: each iteration rebuilds
+    /// the multibody mass matrix (measured 3.4× slower at 4 iterations with the same holds).
+    pub fn reference() -> Self {
+        Self {
+            articulation: ArticulationKind::Reference,
             dt: 0.00222,
             substeps: 13,
             solver_iterations: 1,
@@ -169,6 +195,9 @@ pub enum SimError {
     /// An operation that needs an object, without one.
     #[error("no object in the world")]
     NoObject,
+    /// The hand description cannot be built as the requested articulation.
+    #[error("unsupported hand description: {0}")]
+    UnsupportedModel(String),
 }
 
 /// All rapier state of one world; cloned to reset exactly.
@@ -200,7 +229,8 @@ pub struct HandWorld {
     state: PhysicsState,
     pristine: PhysicsState,
     hand: HandArticulation,
-    mb: MultibodyIndex,
+    kin: Kinematics,
+    limits: Vec<[f64; 2]>,
     table: RigidBodyHandle,
     static_colliders: Vec<ColliderHandle>,
     object: Option<ObjectHandles>,
@@ -215,7 +245,8 @@ pub struct HandWorld {
 
 impl HandWorld {
     /// Builds the world: the hand (base at the origin until [`Self::reset`]), table, ground.
-    pub fn new(model: &HandModel, config: SimConfig) -> Self {
+    /// Fails only when the description cannot be built as the configured articulation.
+    pub fn new(model: &HandModel, config: SimConfig) -> Result<Self, SimError> {
         let mut st = PhysicsState {
             islands: IslandManager::new(),
             broad_phase: DefaultBroadPhase::default(),
@@ -232,17 +263,15 @@ impl HandWorld {
         };
         let hand = build_hand(
             model,
+            config.articulation,
             &Isometry3::identity(),
             material,
             &mut st.bodies,
             &mut st.colliders,
+            &mut st.impulse_joints,
             &mut st.multibody_joints,
-        );
-        let mb = st
-            .multibody_joints
-            .rigid_body_link(hand.base)
-            .expect("hand base is a multibody root")
-            .multibody;
+        )
+        .map_err(SimError::UnsupportedModel)?;
 
         let static_groups = InteractionGroups::new(
             GROUP_STATIC,
@@ -306,7 +335,8 @@ impl HandWorld {
             pristine: st.clone(),
             state: st,
             hand,
-            mb,
+            kin: Kinematics::new(model),
+            limits: model.dof_limits(),
             table,
             static_colliders: vec![table_collider, ground_collider],
             object: None,
@@ -327,7 +357,7 @@ impl HandWorld {
         };
         world.finish_kinematics();
         world.pristine = world.state.clone();
-        world
+        Ok(world)
     }
 
     /// The simulation settings.
@@ -425,22 +455,33 @@ impl HandWorld {
         }
         self.state = self.pristine.clone();
         self.state.bodies[self.hand.base].set_position(pose_from_iso(base_pose), true);
-        {
+        for &idx in &self.hand.multibodies {
             let mb = self
                 .state
                 .multibody_joints
-                .get_multibody_mut(self.mb)
+                .get_multibody_mut(idx)
                 .expect("hand multibody");
             let mut disp = vec![0.0f32; mb.ndofs()];
-            for (slot, &q) in self.hand.dofs.iter().zip(&hand.q) {
-                disp[slot.velocity_index] = q as f32;
+            let mut vel = vec![0.0f32; mb.ndofs()];
+            for (slot, (&q, &qd)) in self.hand.dofs.iter().zip(hand.q.iter().zip(&hand.qd)) {
+                if slot.multibody == idx && slot.ball.is_none() {
+                    disp[slot.velocity_index] = q as f32;
+                    vel[slot.velocity_index] = qd as f32;
+                }
+            }
+            for ball in self.hand.balls.iter().filter(|b| b.multibody == idx) {
+                let e = ball.dofs.map(|d| hand.q[d]);
+                let rate = Vector3::from(ball.dofs.map(|d| hand.qd[d]));
+                // From identity, one displacement by the rotation vector sets the joint rotation.
+                let rotvec = euler_xyz_to_quat(e).scaled_axis();
+                let omega = euler_rate_map(e) * rate;
+                for k in 0..3 {
+                    disp[ball.velocity_index + k] = rotvec[k] as f32;
+                    vel[ball.velocity_index + k] = omega[k] as f32;
+                }
             }
             mb.apply_displacements(&disp);
-            let mut vel = mb.generalized_velocity_mut();
-            vel.fill(0.0);
-            for (slot, &qd) in self.hand.dofs.iter().zip(&hand.qd) {
-                vel[slot.velocity_index] = qd as f32;
-            }
+            mb.generalized_velocity_mut().copy_from_slice(&vel);
         }
         if let (Some(h), Some(o)) = (self.object, object) {
             let rb = &mut self.state.bodies[h.body];
@@ -453,6 +494,7 @@ impl HandWorld {
             rb.set_angvel(glam_from_vec(&Vector3::from(o.angvel)), true);
         }
         self.finish_kinematics();
+        self.set_finger_base_velocities(base_pose, hand);
         self.targets.copy_from_slice(&hand.q);
         self.feedforward.fill(0.0);
         self.gains = self.config.gains;
@@ -469,14 +511,26 @@ impl HandWorld {
         Ok(())
     }
 
+    /// Forward kinematics of every hand multibody into the bodies: the wrist first, then each
+    /// finger base placed on the palm, then the fingers.
     fn finish_kinematics(&mut self) {
         let st = &mut self.state;
-        let mb = st
+        let wrist = st
             .multibody_joints
-            .get_multibody_mut(self.mb)
+            .get_multibody_mut(self.hand.multibodies[0])
             .expect("hand multibody");
-        mb.forward_kinematics(&st.bodies, true);
-        mb.update_rigid_bodies(&mut st.bodies, true);
+        wrist.forward_kinematics(&st.bodies, true);
+        wrist.update_rigid_bodies(&mut st.bodies, true);
+        let palm = *st.bodies[self.hand.bodies[self.hand.palm]].position();
+        for base in &self.hand.finger_bases {
+            st.bodies[base.body].set_position(palm * pose_from_iso(&base.in_palm), true);
+            let mb = st
+                .multibody_joints
+                .get_multibody_mut(base.multibody)
+                .expect("finger multibody");
+            mb.forward_kinematics(&st.bodies, true);
+            mb.update_rigid_bodies(&mut st.bodies, true);
+        }
         // Colliders follow their bodies at the next step; update them now for queries.
         for h in self
             .hand
@@ -494,8 +548,51 @@ impl HandWorld {
         }
     }
 
+    /// A reset state's finger bases move with the palm: their free-root velocities are the
+    /// palm's rigid motion at their origin (from forward kinematics, by finite difference).
+    fn set_finger_base_velocities(&mut self, base_pose: &Isometry3<f64>, hand: &HandState) {
+        if self.hand.finger_bases.is_empty() || hand.qd.iter().all(|&v| v == 0.0) {
+            return;
+        }
+        let h = 1e-6;
+        let ahead: Vec<f64> = hand
+            .q
+            .iter()
+            .zip(&hand.qd)
+            .map(|(q, v)| q + v * h)
+            .collect();
+        let palm_link = self
+            .hand
+            .placements
+            .iter()
+            .position(|p| matches!(p, LinkPlacement::InBody(b, _) if *b == self.hand.palm))
+            .expect("the palm body holds a link");
+        let LinkPlacement::InBody(_, link_in_palm) = self.hand.placements[palm_link] else {
+            unreachable!()
+        };
+        let palm_now = self.kin.link_poses(base_pose, &hand.q)[palm_link] * link_in_palm.inverse();
+        let palm_next = self.kin.link_poses(base_pose, &ahead)[palm_link] * link_in_palm.inverse();
+        let omega = (palm_next.rotation * palm_now.rotation.inverse()).scaled_axis() / h;
+        for base in &self.hand.finger_bases {
+            let origin_now = palm_now * base.in_palm * Point3::origin();
+            let origin_next = palm_next * base.in_palm * Point3::origin();
+            let v = (origin_next - origin_now) / h;
+            let mb = self
+                .state
+                .multibody_joints
+                .get_multibody_mut(base.multibody)
+                .expect("finger multibody");
+            let mut vel = mb.generalized_velocity_mut();
+            for k in 0..3 {
+                vel[k] = v[k] as f32;
+                vel[3 + k] = omega[k] as f32;
+            }
+        }
+    }
+
     /// Sets the PD position targets q_ref (model coordinates). Clipped to joint limits by the
-    /// caller (the limits themselves are enforced by the solver).
+    /// caller (the limits themselves are enforced by the solver; the fast articulation's ball
+    /// joints have no solver limits and clamp their targets to the limits instead).
     pub fn set_targets(&mut self, targets: &[f64]) -> Result<(), SimError> {
         check_vector("target", targets, self.num_dofs)?;
         self.targets.copy_from_slice(targets);
@@ -543,11 +640,6 @@ impl HandWorld {
     /// spring k = kp with rest q_ref + f_ff / kp (so the spring adds the feed-forward force),
     /// damping kd (+ the description's passive damping when enabled).
     fn apply_pd(&mut self) {
-        let mb = self
-            .state
-            .multibody_joints
-            .get_multibody_mut(self.mb)
-            .expect("hand multibody");
         for (i, slot) in self.hand.dofs.iter().enumerate() {
             let (kp, kd) = if slot.prismatic {
                 (self.gains.kp_translation, self.gains.kd_translation)
@@ -559,6 +651,16 @@ impl HandWorld {
             } else {
                 0.0
             };
+            let mb = self
+                .state
+                .multibody_joints
+                .get_multibody_mut(slot.multibody)
+                .expect("hand multibody");
+            mb.damping_mut()[slot.velocity_index] = (kd + passive) as f32;
+            if slot.ball.is_some() {
+                // Ball springs are re-aimed every substep (`aim_ball_springs`).
+                continue;
+            }
             let rest = if kp > 0.0 {
                 self.targets[i] + self.feedforward[i] / kp
             } else {
@@ -569,7 +671,39 @@ impl HandWorld {
                 kp as f32,
                 rest as f32,
             );
-            mb.damping_mut()[slot.velocity_index] = (kd + passive) as f32;
+        }
+    }
+
+    /// Re-aims the implicit spring of every ball joint so that it pulls by E(e)·(e* − e): e the
+    /// joint's Euler angles now, e* the clamped target (plus feed-forward / kp), E the map from
+    /// Euler rates to the angular velocity the joint integrates. The implicit spring then
+    /// integrates the reference's Euler-space PD (tracking measured equal to the reference).
+    fn aim_ball_springs(&mut self) {
+        let kp = self.gains.kp_rotation;
+        for ball in &self.hand.balls {
+            let mb = self
+                .state
+                .multibody_joints
+                .get_multibody_mut(ball.multibody)
+                .expect("finger multibody");
+            let joint = &mut mb.link_mut(ball.link).expect("link").joint;
+            let e = ball_euler(joint);
+            let mut err = Vector3::zeros();
+            for k in 0..3 {
+                let d = ball.dofs[k];
+                let [lo, hi] = self.limits[d];
+                let ff = if kp > 0.0 {
+                    self.feedforward[d] / kp
+                } else {
+                    0.0
+                };
+                err[k] = self.targets[d].clamp(lo, hi) + ff - e[k];
+            }
+            let pull = euler_rate_map(e) * err;
+            let coords = joint.coords();
+            for k in 0..3 {
+                joint.set_spring(3 + k, kp as f32, coords[3 + k] + pull[k] as f32);
+            }
         }
     }
 
@@ -578,6 +712,9 @@ impl HandWorld {
     pub fn step_control(&mut self) -> Result<(), SimError> {
         self.apply_pd();
         for _ in 0..self.config.substeps {
+            if !self.hand.balls.is_empty() {
+                self.aim_ball_springs();
+            }
             self.step_physics();
         }
         self.update_contacts();
@@ -605,12 +742,15 @@ impl HandWorld {
     }
 
     fn check_finite(&self) -> Result<(), SimError> {
-        let mb = self.multibody();
-        if mb.generalized_velocity().iter().any(|v| !v.is_finite()) {
-            return Err(SimError::NonFiniteState("hand velocity"));
-        }
-        for slot in &self.hand.dofs {
-            if !mb.link(slot.link).expect("link").joint().coords()[slot.axis].is_finite() {
+        for &idx in &self.hand.multibodies {
+            let mb = self.multibody(idx);
+            if mb.generalized_velocity().iter().any(|v| !v.is_finite()) {
+                return Err(SimError::NonFiniteState("hand velocity"));
+            }
+            if mb.links().any(|l| {
+                l.joint().coords().iter().any(|c| !c.is_finite())
+                    || !l.joint().joint_rot().is_finite()
+            }) {
                 return Err(SimError::NonFiniteState("hand coordinates"));
             }
         }
@@ -658,30 +798,71 @@ impl HandWorld {
         }
     }
 
-    fn multibody(&self) -> &Multibody {
+    fn multibody(&self, idx: MultibodyIndex) -> &Multibody {
         self.state
             .multibody_joints
-            .get_multibody(self.mb)
+            .get_multibody(idx)
             .expect("hand multibody")
+    }
+
+    /// Euler angles of every ball joint now.
+    fn ball_angles(&self) -> Vec<[f64; 3]> {
+        self.hand
+            .balls
+            .iter()
+            .map(|b| {
+                ball_euler(
+                    self.multibody(b.multibody)
+                        .link(b.link)
+                        .expect("link")
+                        .joint(),
+                )
+            })
+            .collect()
     }
 
     /// Current hand coordinates q (model order, base-relative).
     pub fn q(&self) -> Vec<f64> {
-        let mb = self.multibody();
+        let angles = self.ball_angles();
         self.hand
             .dofs
             .iter()
-            .map(|s| mb.link(s.link).expect("link").joint().coords()[s.axis] as f64)
+            .map(|s| match s.ball {
+                Some(b) => angles[b][s.axis - 3],
+                None => self
+                    .multibody(s.multibody)
+                    .link(s.link)
+                    .expect("link")
+                    .joint()
+                    .coords()[s.axis] as f64,
+            })
             .collect()
     }
 
-    /// Current hand coordinate velocities q̇.
+    /// Current hand coordinate velocities q̇ (ball joints: Euler rates from their angular
+    /// velocity).
     pub fn qd(&self) -> Vec<f64> {
-        let v = self.multibody().generalized_velocity();
+        let angles = self.ball_angles();
+        let rates: Vec<Vector3<f64>> = self
+            .hand
+            .balls
+            .iter()
+            .zip(&angles)
+            .map(|(b, e)| {
+                let v = self.multibody(b.multibody).generalized_velocity();
+                let omega = Vector3::from_fn(|k, _| v[b.velocity_index + k] as f64);
+                euler_rate_map(*e)
+                    .try_inverse()
+                    .map_or(Vector3::zeros(), |m| m * omega)
+            })
+            .collect();
         self.hand
             .dofs
             .iter()
-            .map(|s| v[s.velocity_index] as f64)
+            .map(|s| match s.ball {
+                Some(b) => rates[b][s.axis - 3],
+                None => self.multibody(s.multibody).generalized_velocity()[s.velocity_index] as f64,
+            })
             .collect()
     }
 
@@ -700,11 +881,28 @@ impl HandWorld {
 
     /// World poses of every model link (model link order).
     pub fn link_poses(&self) -> Vec<Isometry3<f64>> {
+        let angles = self.ball_angles();
+        let body = |b: usize| iso_from_pose(self.state.bodies[self.hand.bodies[b]].position());
         self.hand
-            .link_in_body
+            .placements
             .iter()
-            .map(|(b, l_in_b)| {
-                iso_from_pose(self.state.bodies[self.hand.bodies[*b]].position()) * l_in_b
+            .map(|p| match *p {
+                LinkPlacement::InBody(b, l_in_b) => body(b) * l_in_b,
+                LinkPlacement::BallPartial {
+                    body: b,
+                    ball,
+                    axes,
+                } => {
+                    // The ball body is the frame after Rx(a)·Ry(b)·Rz(c); undo the later ones.
+                    let [_, eb, ec] = angles[ball];
+                    let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), ec);
+                    let undo = if axes == 2 {
+                        rz.inverse()
+                    } else {
+                        (Rotation3::from_axis_angle(&Vector3::y_axis(), eb) * rz).inverse()
+                    };
+                    body(b) * UnitQuaternion::from_rotation_matrix(&undo)
+                }
             })
             .collect()
     }
@@ -716,6 +914,21 @@ impl HandWorld {
             .iter()
             .map(|&l| poses[l] * Point3::origin())
             .collect()
+    }
+
+    /// Largest distance (m) between a finger base and its weld point on the palm (fast
+    /// articulation; 0 for the reference one). The welds are impulse joints: this is their error.
+    pub fn max_weld_gap(&self) -> f64 {
+        let palm = iso_from_pose(self.state.bodies[self.hand.bodies[self.hand.palm]].position());
+        self.hand
+            .finger_bases
+            .iter()
+            .map(|b| {
+                let want = palm * b.in_palm * Point3::origin();
+                let have = iso_from_pose(self.state.bodies[b.body].position()) * Point3::origin();
+                (want - have).norm()
+            })
+            .fold(0.0, f64::max)
     }
 
     /// The object's state, if there is an object.
@@ -736,6 +949,23 @@ impl HandWorld {
     pub fn contacts(&self) -> &ContactReport {
         &self.contacts
     }
+}
+
+/// Intrinsic XYZ Euler angles of a ball joint's rotation.
+fn ball_euler(joint: &MultibodyJoint) -> [f64; 3] {
+    let r = joint.joint_rot();
+    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        r.w as f64, r.x as f64, r.y as f64, r.z as f64,
+    ));
+    matrix_to_euler_xyz(q.to_rotation_matrix().matrix())
+}
+
+/// E(e): Euler XYZ rates → angular velocity in the joint's parent frame, for
+/// R = Rx(a)·Ry(b)·Rz(c): ω = ȧ·x + ḃ·Rx(a)·y + ċ·Rx(a)·Ry(b)·z.
+fn euler_rate_map(e: [f64; 3]) -> Matrix3<f64> {
+    let rx = euler_xyz_to_matrix([e[0], 0.0, 0.0]);
+    let rxy = euler_xyz_to_matrix([e[0], e[1], 0.0]);
+    Matrix3::from_columns(&[Vector3::x(), rx * Vector3::y(), rxy * Vector3::z()])
 }
 
 fn apply_params(params: &mut IntegrationParameters, config: &SimConfig) {
