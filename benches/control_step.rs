@@ -1,4 +1,4 @@
-//! One control step (13 physics steps) of the reference-mode simulator: free hand and holding.
+//! One control step of the default (fast) simulator: free hand and holding.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dgrasp::sim::bench::{prepare, run_steps, BenchScenario};

@@ -1,7 +1,7 @@
 //! `dgrasp bench …`: throughput measurements.
 
 use crate::sim::articulation::ArticulationKind;
-use crate::sim::bench::{measure, BenchScenario};
+use crate::sim::bench::{measure_median, BenchScenario};
 use crate::sim::hand_model::HandModel;
 use crate::sim::world::SimConfig;
 use anyhow::Context;
@@ -20,6 +20,9 @@ pub enum BenchCommand {
         /// Threads for the parallel run (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Repetitions of each measurement; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
         /// Also write the results as JSON to this file.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -36,6 +39,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Sim {
             steps,
             threads,
+            rounds,
             json,
             sim_model,
         } => {
@@ -59,10 +63,10 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 ("free", BenchScenario::Free),
                 ("holding", BenchScenario::Holding),
             ] {
-                let single = measure(&model, &config, scenario, 1, steps)?;
-                let multi = measure(&model, &config, scenario, all, steps)?;
+                let (single, lo, hi) = measure_median(&model, &config, scenario, 1, steps, rounds)?;
+                let (multi, _, _) = measure_median(&model, &config, scenario, all, steps, rounds)?;
                 println!(
-                    "{name:8} 1 thread: {:8.1} control steps/s/core ({:9.1} physics steps/s) | {all} threads: {:8.1} control steps/s/core, {:8.1} total",
+                    "{name:8} 1 thread: {:8.1} control steps/s/core (range {lo:.0}–{hi:.0}; {:9.1} physics steps/s) | {all} threads: {:8.1} control steps/s/core, {:8.1} total",
                     single.control_steps_per_s_per_core,
                     single.physics_steps_per_s_per_core,
                     multi.control_steps_per_s_per_core,
@@ -72,6 +76,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                     name.to_string(),
                     serde_json::json!({
                         "control_steps_per_s_per_core": single.control_steps_per_s_per_core,
+                        "single_thread_range": [lo, hi],
                         "physics_steps_per_s_per_core": single.physics_steps_per_s_per_core,
                         "single_thread": single,
                         "all_threads": multi,

@@ -74,6 +74,30 @@ pub struct Throughput {
     pub steps_per_world: usize,
 }
 
+/// The median-throughput run of `rounds` repetitions of [`measure`] (shared machines are noisy),
+/// with the slowest and fastest per-core rates seen.
+pub fn measure_median(
+    model: &HandModel,
+    config: &SimConfig,
+    scenario: BenchScenario,
+    threads: usize,
+    steps: usize,
+    rounds: usize,
+) -> Result<(Throughput, f64, f64), SimError> {
+    let mut runs = (0..rounds.max(1))
+        .map(|_| measure(model, config, scenario, threads, steps))
+        .collect::<Result<Vec<_>, _>>()?;
+    runs.sort_by(|a, b| {
+        a.control_steps_per_s_per_core
+            .total_cmp(&b.control_steps_per_s_per_core)
+    });
+    let (lo, hi) = (
+        runs[0].control_steps_per_s_per_core,
+        runs[runs.len() - 1].control_steps_per_s_per_core,
+    );
+    Ok((runs.swap_remove(runs.len() / 2), lo, hi))
+}
+
 /// Times `steps` control steps in each of `threads` worlds stepped in parallel.
 pub fn measure(
     model: &HandModel,
