@@ -4,6 +4,8 @@ mod bench;
 mod hand;
 mod labels;
 mod synth_labels;
+mod tensorboard;
+mod train_grasp;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,8 +20,8 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Train a grasping policy with PPO (not built yet).
-    TrainGrasp(NotBuiltArgs),
+    /// Train a grasping policy with PPO on a label file (default: the built-in demo labels).
+    TrainGrasp(train_grasp::TrainGraspArgs),
     /// Fine-tune a grasping policy with motion synthesis (not built yet).
     TrainMotion(NotBuiltArgs),
     /// Evaluate a policy or a baseline with the paper's metrics (not built yet).
@@ -48,7 +50,7 @@ struct NotBuiltArgs {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::TrainGrasp(_) => not_built("train-grasp"),
+        Command::TrainGrasp(a) => train_grasp::run(a),
         Command::TrainMotion(_) => not_built("train-motion"),
         Command::Eval(_) => not_built("eval"),
         Command::Hand(c) => hand::run(c),

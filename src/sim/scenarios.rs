@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 pub const SCENARIO_BASE_Z: f64 = 0.7;
 
 /// A small deterministic random generator (xorshift64*) for reproducible targets.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Xorshift(u64);
 
 impl Xorshift {

@@ -907,6 +907,13 @@ impl HandWorld {
             .collect()
     }
 
+    /// World poses of the model's keypoint frames (model keypoint order; the first is the wrist
+    /// frame `WRJ0rz` for MANO).
+    pub fn keypoint_frames(&self) -> Vec<Isometry3<f64>> {
+        let poses = self.link_poses();
+        self.keypoint_links.iter().map(|&l| poses[l]).collect()
+    }
+
     /// World positions of the model's keypoints (model keypoint order).
     pub fn keypoints(&self) -> Vec<Point3<f64>> {
         let poses = self.link_poses();

@@ -1,0 +1,486 @@
+//! `dgrasp train-grasp`: PPO on the D-Grasp task. Writes into the run dir the resolved config,
+//! checkpoints (atomic, `--resume` continues bit for bit), `metrics.csv`, TensorBoard scalars
+//! and the final `policy.json`.
+
+use crate::cli::tensorboard::EventWriter;
+use crate::data::labels::{GraspLabel, LabelSet};
+use crate::data::mesh::MeshCollision;
+use crate::data::objects::Catalogue;
+use crate::env::config::GraspTaskConfig;
+use crate::env::vec_env::VecEnv;
+use crate::eval::grasp_test::GraspTestTotals;
+use crate::eval::runner::grasp_stability;
+use crate::rl::checkpoint::{read_json, write_json_atomic, Checkpoint, PolicySnapshot};
+use crate::rl::normalizer::ObsNormalizer;
+use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
+use crate::rl::random::Rng;
+use crate::sim::hand_model::HandModel;
+use crate::sim::scenarios::Xorshift;
+use crate::sim::world::SimConfig;
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Built-in demo labels (the README's main job trains and evaluates on them).
+pub const DEMO_LABELS: &str = "assets/labels/demo_labels.npz";
+
+/// Everything a run is configured by (written resolved into the run dir).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Simulator.
+    pub sim: SimConfig,
+    /// Task (reward, actions, episode, ablations).
+    pub task: GraspTaskConfig,
+    /// PPO.
+    pub ppo: PpoConfig,
+    /// Environments per label (reference: 10).
+    pub envs_per_label: usize,
+    /// PPO iterations.
+    pub iterations: usize,
+    /// Checkpoint every K iterations (and at the end).
+    pub checkpoint_every: usize,
+    /// Run the stability test on the training labels every K iterations (0: only at the end).
+    pub eval_every: usize,
+    /// Normalise observations (off in the reference).
+    pub obs_normalization: bool,
+    /// Mesh objects as convex hulls (`hull`) or convex decompositions (`decomposition`).
+    pub mesh_collision: String,
+    /// Random seed.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            sim: SimConfig::default(),
+            task: GraspTaskConfig::default(),
+            ppo: PpoConfig::default(),
+            envs_per_label: 10,
+            iterations: 300,
+            checkpoint_every: 10,
+            eval_every: 50,
+            obs_normalization: false,
+            mesh_collision: "hull".into(),
+            seed: 1,
+        }
+    }
+}
+
+/// Arguments of `dgrasp train-grasp`.
+#[derive(clap::Args, Debug)]
+pub struct TrainGraspArgs {
+    /// Label file (npz or pkl; default: the built-in demo set).
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Train on the labels of this object id only.
+    #[arg(long)]
+    object: Option<u32>,
+    /// PPO iterations (overrides the config).
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Environments per label (overrides the config).
+    #[arg(long)]
+    envs_per_label: Option<usize>,
+    /// Threads for the environments (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Random seed (overrides the config).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// A JSON config (same shape as the run dir's `config.json`); default: built-in values.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one config value, e.g. `--set ppo.learning_rate=0.001` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Run directory (default: runs/grasp-<seconds since epoch>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its last checkpoint.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+}
+
+/// What the run dir's `run.json` records about its inputs.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct RunInputs {
+    labels: PathBuf,
+    object: Option<u32>,
+    data: Option<PathBuf>,
+    command: Vec<String>,
+}
+
+/// Applies `key.path=value` to a JSON value (the value parsed as JSON, else taken as a string).
+pub fn apply_set(config: &mut serde_json::Value, set: &str) -> anyhow::Result<()> {
+    let (key, raw) = set
+        .split_once('=')
+        .ok_or_else(|| anyhow::anyhow!("--set {set}: expected KEY=VALUE"))?;
+    let value: serde_json::Value =
+        serde_json::from_str(raw).unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
+    let mut node = config;
+    let parts: Vec<&str> = key.split('.').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let obj = node
+            .as_object_mut()
+            .ok_or_else(|| anyhow::anyhow!("--set {key}: '{part}' is not inside an object"))?;
+        if !obj.contains_key(*part) {
+            anyhow::bail!(
+                "--set {key}: unknown key '{part}', expected one of {:?}",
+                obj.keys().collect::<Vec<_>>()
+            );
+        }
+        if i + 1 == parts.len() {
+            obj.insert(part.to_string(), value);
+            return Ok(());
+        }
+        node = obj.get_mut(*part).expect("checked");
+    }
+    unreachable!("split yields at least one part")
+}
+
+/// Loads the labels of a run (optionally one object).
+pub fn load_labels(path: &Path, object: Option<u32>) -> anyhow::Result<Vec<GraspLabel>> {
+    let set = LabelSet::load_with(path, &Catalogue::builtin())?;
+    let labels: Vec<GraspLabel> = set
+        .labels
+        .into_iter()
+        .filter(|l| object.is_none_or(|o| l.object.id == o))
+        .collect();
+    anyhow::ensure!(
+        !labels.is_empty(),
+        "{}: no labels{}",
+        path.display(),
+        object.map_or(String::new(), |o| format!(" for object {o}"))
+    );
+    Ok(labels)
+}
+
+/// Parses the mesh-collision setting.
+pub fn mesh_collision(name: &str) -> anyhow::Result<MeshCollision> {
+    match name {
+        "hull" => Ok(MeshCollision::ConvexHull),
+        "decomposition" => Ok(MeshCollision::ConvexDecomposition),
+        other => anyhow::bail!("mesh_collision '{other}': expected 'hull' or 'decomposition'"),
+    }
+}
+
+/// Per-iteration metrics (one CSV row; the same as TensorBoard scalars).
+#[derive(Clone, Debug, Default, Serialize)]
+struct IterationMetrics {
+    iteration: usize,
+    env_steps: u64,
+    mean_reward: f64,
+    position: f64,
+    pose: f64,
+    contact: f64,
+    impulse: f64,
+    object_velocity: f64,
+    wrist_linear_velocity: f64,
+    wrist_angular_velocity: f64,
+    contact_ratio_end_of_grasp: f64,
+    surrogate_loss: f64,
+    value_loss: f64,
+    kl: f64,
+    grad_norm: f64,
+    learning_rate: f64,
+    mean_std: f64,
+    env_steps_per_s: f64,
+    update_s: f64,
+    nan_resets: usize,
+    test_success: f64,
+}
+
+/// Runs `dgrasp train-grasp`.
+pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
+    let (run_dir, cfg, inputs) = if let Some(dir) = &args.resume {
+        let cfg: TrainConfig = read_json(&dir.join("config.json"))?;
+        let inputs: RunInputs = read_json(&dir.join("run.json"))?;
+        let mut cfg = cfg;
+        if let Some(n) = args.iterations {
+            cfg.iterations = n;
+        }
+        (dir.clone(), cfg, inputs)
+    } else {
+        let mut value = match &args.config {
+            Some(p) => {
+                let v: serde_json::Value = read_json(p)?;
+                let parsed: TrainConfig = serde_json::from_value(v.clone())
+                    .with_context(|| format!("{}: not a train-grasp config", p.display()))?;
+                serde_json::to_value(parsed)?
+            }
+            None => serde_json::to_value(TrainConfig::default())?,
+        };
+        for s in &args.sets {
+            apply_set(&mut value, s)?;
+        }
+        let mut cfg: TrainConfig = serde_json::from_value(value).context("--set values")?;
+        if let Some(n) = args.iterations {
+            cfg.iterations = n;
+        }
+        if let Some(n) = args.envs_per_label {
+            cfg.envs_per_label = n;
+        }
+        if let Some(s) = args.seed {
+            cfg.seed = s;
+        }
+        let dir = args.out.clone().unwrap_or_else(|| {
+            let secs = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs());
+            PathBuf::from(format!("runs/grasp-{secs}"))
+        });
+        std::fs::create_dir_all(dir.join("checkpoints"))
+            .with_context(|| format!("creating {}", dir.display()))?;
+        let inputs = RunInputs {
+            labels: args
+                .labels
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(DEMO_LABELS)),
+            object: args.object,
+            data: args.data.clone(),
+            command: std::env::args().collect(),
+        };
+        write_json_atomic(&dir.join("config.json"), &cfg)?;
+        write_json_atomic(&dir.join("run.json"), &inputs)?;
+        (dir, cfg, inputs)
+    };
+    if args.resume.is_some() {
+        write_json_atomic(&run_dir.join("config.json"), &cfg)?;
+    }
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let data_dir = inputs.data.clone().or_else(crate::data::default_data_dir);
+    let labels = load_labels(&inputs.labels, inputs.object)?;
+    let model = HandModel::builtin_mano();
+    let mut venv = VecEnv::new(
+        &model,
+        &cfg.sim,
+        &cfg.task,
+        &labels,
+        cfg.envs_per_label,
+        data_dir.as_deref(),
+        mesh_collision(&cfg.mesh_collision)?,
+        threads,
+        cfg.seed,
+    )?;
+    let obs_dim = venv.observation_dim();
+    let n_envs = venv.len();
+    let steps = cfg.task.episode_steps();
+
+    // Fresh or resumed learner.
+    let latest = run_dir.join("checkpoints/latest.json");
+    let (mut learner, mut normalizer, mut rng, mut start, mut env_steps) =
+        if args.resume.is_some() && latest.exists() {
+            let ck: Checkpoint<Vec<Xorshift>> = read_json(&latest)?;
+            venv.set_rng_states(ck.env_rngs)?;
+            anyhow::ensure!(
+                ck.learner.layout.obs_dim == obs_dim,
+                "{}: observation length {} differs from this run's {obs_dim}",
+                latest.display(),
+                ck.learner.layout.obs_dim
+            );
+            (
+                ck.learner,
+                ck.normalizer,
+                ck.rng,
+                ck.iteration,
+                ck.env_steps,
+            )
+        } else {
+            let mut rng = Rng::new(cfg.seed);
+            let learner = LearnerState::new(obs_dim, 51, &cfg.ppo, &mut rng);
+            let norm = cfg.obs_normalization.then(|| ObsNormalizer::new(obs_dim));
+            (learner, norm, rng, 0, 0u64)
+        };
+    let metrics_path = run_dir.join("metrics.csv");
+    truncate_metrics(&metrics_path, start)?;
+    let mut events = EventWriter::open(&run_dir.join("events"), start)?;
+    eprintln!(
+        "train-grasp: {} labels × {} = {n_envs} envs, {steps} steps/episode, {threads} threads, run dir {}",
+        labels.len(),
+        cfg.envs_per_label,
+        run_dir.display()
+    );
+    let tty = std::io::stderr().is_terminal();
+    let started = Instant::now();
+    let first = start;
+    let label_of = |i: usize| i / cfg.envs_per_label;
+    let mut obs = Vec::new();
+    while start < cfg.iterations {
+        let it = start;
+        let t0 = Instant::now();
+        venv.reset(true)?;
+        let std = crate::rl::policy::action_std(&learner.params, &learner.layout).to_vec();
+        let mut rollout = Rollout::new(n_envs, std);
+        let mut m = IterationMetrics {
+            iteration: it + 1,
+            ..Default::default()
+        };
+        let nan_before = venv.nan_resets;
+        for step in 0..steps {
+            venv.observe(&mut obs);
+            if let Some(n) = &mut normalizer {
+                n.update(&obs);
+                n.apply(&mut obs);
+            }
+            let actions = rollout.act(&learner, &obs, &mut rng, false);
+            let out = venv.step(&actions)?;
+            rollout.record(&out.rewards, &out.dones);
+            for t in &out.terms {
+                m.mean_reward += t.total;
+                m.position += t.position;
+                m.pose += t.pose;
+                m.contact += t.contact;
+                m.impulse += t.impulse;
+                m.object_velocity += t.object_velocity;
+                m.wrist_linear_velocity += t.wrist_linear_velocity;
+                m.wrist_angular_velocity += t.wrist_angular_velocity;
+            }
+            if step + 1 == cfg.task.grasp_steps {
+                m.contact_ratio_end_of_grasp =
+                    out.terms.iter().map(|t| t.contact).sum::<f64>() / n_envs as f64;
+            }
+        }
+        venv.observe(&mut obs);
+        if let Some(n) = &normalizer {
+            n.apply(&mut obs);
+        }
+        let last_values =
+            crate::rl::policy::evaluate(&learner.params, &learner.layout, &obs, n_envs).1;
+        let rollout_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let stats = update(&mut learner, &rollout, &last_values, &cfg.ppo, &mut rng);
+        m.update_s = t1.elapsed().as_secs_f64();
+        let total = (steps * n_envs) as f64;
+        for v in [
+            &mut m.mean_reward,
+            &mut m.position,
+            &mut m.pose,
+            &mut m.contact,
+            &mut m.impulse,
+            &mut m.object_velocity,
+            &mut m.wrist_linear_velocity,
+            &mut m.wrist_angular_velocity,
+        ] {
+            *v /= total;
+        }
+        env_steps += total as u64;
+        m.env_steps = env_steps;
+        m.surrogate_loss = stats.surrogate_loss;
+        m.value_loss = stats.value_loss;
+        m.kl = stats.kl;
+        m.grad_norm = stats.grad_norm;
+        m.learning_rate = stats.learning_rate;
+        m.mean_std = stats.mean_std;
+        m.env_steps_per_s = total / rollout_s;
+        m.nan_resets = venv.nan_resets - nan_before;
+        start += 1;
+        let policy = PolicySnapshot {
+            layout: learner.layout.clone(),
+            params: learner.params.clone(),
+            normalizer: normalizer.clone(),
+        };
+        m.test_success = f64::NAN;
+        if start == cfg.iterations || (cfg.eval_every > 0 && start % cfg.eval_every == 0) {
+            let results = grasp_stability(&mut venv, &policy, cfg.task.trail_steps, label_of)?;
+            m.test_success = GraspTestTotals::of(&results).success;
+        }
+        append_metrics(&metrics_path, &m)?;
+        events.scalars(start, &metrics_scalars(&m))?;
+        if start % cfg.checkpoint_every.max(1) == 0 || start == cfg.iterations {
+            let ck = Checkpoint {
+                iteration: start,
+                learner: learner.clone(),
+                normalizer: normalizer.clone(),
+                rng: rng.clone(),
+                env_rngs: venv.rng_states(),
+                env_steps,
+            };
+            write_json_atomic(
+                &run_dir.join(format!("checkpoints/iter_{start:05}.json")),
+                &ck,
+            )?;
+            write_json_atomic(&latest, &ck)?;
+            write_json_atomic(&run_dir.join("policy.json"), &policy)?;
+        }
+        let per_it = started.elapsed().as_secs_f64() / (start - first) as f64;
+        let eta = per_it * (cfg.iterations - start) as f64;
+        let line = format!(
+            "iter {start}/{} reward {:.4} contact {:.3} impulse {:.3} std {:.3} lr {:.2e} kl {:.4} {:.0} steps/s{} ETA {:.0}s",
+            cfg.iterations,
+            m.mean_reward,
+            m.contact,
+            m.impulse,
+            m.mean_std,
+            m.learning_rate,
+            m.kl,
+            m.env_steps_per_s,
+            if m.test_success.is_nan() { String::new() } else { format!(" test success {:.3}", m.test_success) },
+            eta
+        );
+        if tty {
+            eprint!("\r\x1b[2K{line}");
+            if start == cfg.iterations {
+                eprintln!();
+            }
+        } else {
+            eprintln!("{line}");
+        }
+    }
+    Ok(())
+}
+
+fn metrics_scalars(m: &IterationMetrics) -> Vec<(String, f64)> {
+    let v = serde_json::to_value(m).expect("metrics serialise");
+    v.as_object()
+        .expect("struct")
+        .iter()
+        .filter(|(k, _)| k.as_str() != "iteration")
+        .filter_map(|(k, x)| x.as_f64().map(|f| (k.clone(), f)))
+        .collect()
+}
+
+/// Keeps the header and the rows of the first `iterations` iterations (a resumed run rewrites
+/// what came after its checkpoint).
+fn truncate_metrics(path: &Path, iterations: usize) -> anyhow::Result<()> {
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(path)?;
+    let kept: Vec<&str> = text.lines().take(iterations + 1).collect();
+    std::fs::write(
+        path,
+        kept.join("\n") + if kept.is_empty() { "" } else { "\n" },
+    )?;
+    Ok(())
+}
+
+fn append_metrics(path: &Path, m: &IterationMetrics) -> anyhow::Result<()> {
+    let v = serde_json::to_value(m)?;
+    let obj = v.as_object().expect("struct");
+    let new = !path.exists() || std::fs::metadata(path)?.len() == 0;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    if new {
+        writeln!(f, "{}", obj.keys().cloned().collect::<Vec<_>>().join(","))?;
+    }
+    let row: Vec<String> = obj
+        .values()
+        .map(|x| match x.as_f64() {
+            Some(f) => format!("{f}"),
+            None => "nan".into(),
+        })
+        .collect();
+    writeln!(f, "{}", row.join(","))?;
+    Ok(())
+}

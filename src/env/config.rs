@@ -1,0 +1,127 @@
+//! Settings of the D-Grasp grasping task (reference values from the release's `cfg.yaml` and
+//! `Environment.hpp`).
+
+use serde::{Deserialize, Serialize};
+
+/// Reward weights (the release's `cfg.yaml` coefficients).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardWeights {
+    /// Keypoint position term (`pos_reward`).
+    pub position: f64,
+    /// Pose term (`pose_reward`).
+    pub pose: f64,
+    /// Target-contact fraction term (`contact_reward`).
+    pub contact: f64,
+    /// Impulse term (`impulse_reward`).
+    pub impulse: f64,
+    /// Object velocity penalty (`rel_obj_reward_`, negative).
+    pub object_velocity: f64,
+    /// Wrist linear velocity penalty (`body_vel_reward_`, negative).
+    pub wrist_linear_velocity: f64,
+    /// Wrist angular velocity penalty (`body_qvel_reward_`, negative).
+    pub wrist_angular_velocity: f64,
+}
+
+impl Default for RewardWeights {
+    fn default() -> Self {
+        Self {
+            position: 2.0,
+            pose: 0.1,
+            contact: 1.0,
+            impulse: 2.0,
+            object_velocity: -1.0,
+            wrist_linear_velocity: -0.5,
+            wrist_angular_velocity: -0.5,
+        }
+    }
+}
+
+/// Which parts of the method are on (paper table 4 ablations).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ablations {
+    /// Drop the contact and impulse rewards ("w/o contact reward").
+    pub no_contact_reward: bool,
+    /// Zero the goal-space features g̃_x, g̃_q, g_c ("w/o goal space G").
+    pub no_goal_space: bool,
+    /// Replace φ by the raw global state ("w/o feature layer").
+    pub no_feature_layer: bool,
+    /// Turn wrist guidance off ("w/o wrist guidance"; the reference's `root_guided: False`).
+    pub no_wrist_guidance: bool,
+}
+
+/// The grasping task.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraspTaskConfig {
+    /// Reward weights.
+    pub reward: RewardWeights,
+    /// Ablation switches.
+    pub ablations: Ablations,
+    /// Action scale of the 45 finger coordinates (rad).
+    pub finger_action_std: f64,
+    /// Action scale of the 3 wrist rotations (rad).
+    pub wrist_rotation_action_std: f64,
+    /// Action scale of the wrist translation with wrist guidance (m; reference 0.001).
+    pub guided_translation_action_std: f64,
+    /// Action scale of the wrist translation and rotation without guidance (reference 0.01).
+    pub unguided_wrist_action_std: f64,
+    /// Grasp-phase control steps (the reference's `pre_grasp_steps`).
+    pub grasp_steps: usize,
+    /// Steps after the grasp phase (the reference's `trail_steps`).
+    pub trail_steps: usize,
+    /// Initial wrist position noise: uniform ± this in x and y (m).
+    pub reset_noise_xy: f64,
+    /// Initial wrist position offset in z (m; the reference's uniform(0.01, 0.01) is a constant).
+    pub reset_offset_z: f64,
+    /// Initial noise on every rotation coordinate: uniform ± this (rad).
+    pub reset_noise_rotation: f64,
+    /// Lower clip of the step reward. `None` follows the reference's code, where
+    /// `reward.clip(min=reward_clip)` discards its result (no clipping); the paper and the
+    /// config name −2.
+    pub reward_clip_min: Option<f64>,
+    /// Physics step (s) the impulse terms are expressed at: impulses are scaled by
+    /// `impulse_reference_dt / dt` so the reward sees the force the reference's 2.22 ms step
+    /// would report.
+    pub impulse_reference_dt: f64,
+}
+
+impl Default for GraspTaskConfig {
+    fn default() -> Self {
+        Self {
+            reward: RewardWeights::default(),
+            ablations: Ablations::default(),
+            finger_action_std: 0.015,
+            wrist_rotation_action_std: 0.01,
+            guided_translation_action_std: 0.001,
+            unguided_wrist_action_std: 0.01,
+            grasp_steps: 60,
+            trail_steps: 135,
+            reset_noise_xy: 0.02,
+            reset_offset_z: 0.01,
+            reset_noise_rotation: 0.05,
+            reward_clip_min: None,
+            impulse_reference_dt: 0.00222,
+        }
+    }
+}
+
+impl GraspTaskConfig {
+    /// Control steps per episode.
+    pub fn episode_steps(&self) -> usize {
+        self.grasp_steps + self.trail_steps
+    }
+
+    /// Per-coordinate action scale (51).
+    pub fn action_std(&self) -> Vec<f64> {
+        let mut s = vec![self.finger_action_std; 51];
+        if self.ablations.no_wrist_guidance {
+            s[..6].fill(self.unguided_wrist_action_std);
+        } else {
+            s[..3].fill(self.guided_translation_action_std);
+            s[3..6].fill(self.wrist_rotation_action_std);
+        }
+        s
+    }
+}

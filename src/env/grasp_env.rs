@@ -1,0 +1,284 @@
+//! One D-Grasp episode on one label: reset with noise, residual actions with wrist guidance,
+//! features and reward — the reference's `reset_state`, `step` and `updateObservation` — plus the
+//! evaluation's test mode (table lowered, wrist frozen and stiffened).
+
+use crate::data::labels::GraspLabel;
+use crate::env::config::GraspTaskConfig;
+use crate::env::features::{TaskState, FEATURE_DIM, RAW_STATE_DIM};
+use crate::env::goal::GraspGoal;
+use crate::env::reward::{keypoint_weights, RewardTerms};
+use crate::env::wrist_guidance::guided_translation_bias;
+use crate::sim::object::ObjectSpec;
+use crate::sim::rotation::{euler_xyz_to_quat, quat_from_wxyz};
+use crate::sim::scenarios::Xorshift;
+use crate::sim::world::{HandState, HandWorld, ObjectState, PdGains, SimError};
+use nalgebra::{Isometry3, Translation3, Vector3};
+
+/// Wrist translation stiffness in test mode (N/m; the reference's `set_root_control`).
+pub const TEST_MODE_TRANSLATION_GAIN: f64 = 500.0;
+
+/// The phase of an episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Approach and grasp: the policy drives all 51 coordinates.
+    Grasp,
+    /// Evaluation test mode: table lowered, wrist targets frozen at the switch.
+    Test,
+}
+
+/// What one step returns.
+#[derive(Clone, Copy, Debug)]
+pub struct StepOutcome {
+    /// The reward terms and total of this step.
+    pub reward: RewardTerms,
+    /// The simulation became non-finite: the episode was reset (the caller counts it).
+    pub reset_after_nan: bool,
+}
+
+/// One environment: a world bound to one label.
+pub struct GraspEnv {
+    world: HandWorld,
+    label: GraspLabel,
+    goal: GraspGoal,
+    config: GraspTaskConfig,
+    action_std: Vec<f64>,
+    limits: Vec<[f64; 2]>,
+    keypoint_weights: Vec<f64>,
+    impulse_scale: f64,
+    initial_wrist: Isometry3<f64>,
+    action_mean: Vec<f64>,
+    phase: Phase,
+    frozen_wrist: [f64; 6],
+    state: TaskState,
+    step: usize,
+}
+
+impl GraspEnv {
+    /// Binds `world` to `label` with its object (`object` built by the caller from the label).
+    pub fn new(
+        mut world: HandWorld,
+        label: GraspLabel,
+        object: &ObjectSpec,
+        config: GraspTaskConfig,
+        limits: Vec<[f64; 2]>,
+    ) -> Result<Self, SimError> {
+        world.set_object(Some(object));
+        let goal = GraspGoal::from_label(&label);
+        let impulse_scale = config.impulse_reference_dt / world.config().dt;
+        let state = TaskState::read(&world, &goal, Vector3::zeros(), impulse_scale);
+        let mut env = Self {
+            action_std: config.action_std(),
+            world,
+            goal,
+            config,
+            limits,
+            keypoint_weights: keypoint_weights(),
+            impulse_scale,
+            initial_wrist: Isometry3::identity(),
+            action_mean: vec![0.0; 51],
+            phase: Phase::Grasp,
+            frozen_wrist: [0.0; 6],
+            state,
+            step: 0,
+            label,
+        };
+        env.reset(None)?;
+        Ok(env)
+    }
+
+    /// Resets to the label's initial state; with `rng`, the reference's noise is added (wrist
+    /// x, y uniform ±`reset_noise_xy`, z + `reset_offset_z`, every rotation coordinate uniform
+    /// ±`reset_noise_rotation`).
+    pub fn reset(&mut self, rng: Option<&mut Xorshift>) -> Result<(), SimError> {
+        let mut init = self.label.initial_qpos.clone();
+        if let Some(rng) = rng {
+            let c = &self.config;
+            init[0] += (rng.uniform() * 2.0 - 1.0) * c.reset_noise_xy;
+            init[1] += (rng.uniform() * 2.0 - 1.0) * c.reset_noise_xy;
+            init[2] += c.reset_offset_z;
+            for v in init.iter_mut().skip(3) {
+                *v += (rng.uniform() * 2.0 - 1.0) * c.reset_noise_rotation;
+            }
+        }
+        // The base sits at the (noisy) initial wrist pose; the wrist coordinates start at 0.
+        self.initial_wrist = Isometry3::from_parts(
+            Translation3::new(init[0], init[1], init[2]),
+            euler_xyz_to_quat([init[3], init[4], init[5]]),
+        );
+        let mut q = vec![0.0; 51];
+        q[6..].copy_from_slice(&init[6..]);
+        let o = self.label.object_initial_pose;
+        self.world.reset(
+            &self.initial_wrist,
+            &HandState {
+                q: q.clone(),
+                qd: vec![0.0; 51],
+            },
+            Some(&ObjectState::at_rest(o.position, o.quaternion)),
+        )?;
+        self.action_mean = q;
+        self.phase = Phase::Grasp;
+        self.step = 0;
+        self.read_state();
+        Ok(())
+    }
+
+    fn read_state(&mut self) {
+        let p = self.label.object_initial_pose.position;
+        self.state = TaskState::read(
+            &self.world,
+            &self.goal,
+            Vector3::from(p),
+            self.impulse_scale,
+        );
+    }
+
+    /// Length of the observation vector.
+    pub fn observation_dim(&self) -> usize {
+        if self.config.ablations.no_feature_layer {
+            RAW_STATE_DIM
+        } else {
+            FEATURE_DIM
+        }
+    }
+
+    /// Writes the observation (φ, or the raw state in the ablation) into `out`.
+    pub fn observe(&self, out: &mut Vec<f32>) {
+        if self.config.ablations.no_feature_layer {
+            self.state.raw_state(&self.goal, out);
+        } else {
+            self.state
+                .features(&self.goal, !self.config.ablations.no_goal_space, out);
+        }
+    }
+
+    /// Applies one action (51, residual, in units of the action scale) for one control step.
+    /// A non-finite simulation resets the episode (same label, no noise) and is reported.
+    pub fn step(&mut self, action: &[f32]) -> Result<StepOutcome, SimError> {
+        let targets = self.targets(action);
+        self.world.set_targets(&targets)?;
+        let reset_after_nan = match self.world.step_control() {
+            Ok(()) => false,
+            Err(SimError::NonFiniteState(_)) => {
+                self.reset(None)?;
+                true
+            }
+            Err(e) => return Err(e),
+        };
+        if !reset_after_nan {
+            self.read_state();
+            // The next bias is the current configuration (the reference's actionMean_ = gc_).
+            self.action_mean.copy_from_slice(&self.state.q);
+            self.step += 1;
+        }
+        let weights = if self.config.ablations.no_contact_reward {
+            crate::env::config::RewardWeights {
+                contact: 0.0,
+                impulse: 0.0,
+                ..self.config.reward.clone()
+            }
+        } else {
+            self.config.reward.clone()
+        };
+        let mut reward =
+            RewardTerms::compute(&self.state, &self.goal, &weights, &self.keypoint_weights);
+        if let Some(min) = self.config.reward_clip_min {
+            reward.total = reward.total.max(min);
+        }
+        Ok(StepOutcome {
+            reward,
+            reset_after_nan,
+        })
+    }
+
+    /// PD targets of an action: bias + action ⊙ scale, clipped to the limits. The bias is the
+    /// current configuration; with wrist guidance its translation is the guided bias; in test
+    /// mode the wrist targets stay frozen.
+    fn targets(&self, action: &[f32]) -> Vec<f64> {
+        let mut mean = self.action_mean.clone();
+        if self.phase == Phase::Grasp && !self.config.ablations.no_wrist_guidance {
+            let o = &self.state.object_pose;
+            let object = Isometry3::from_parts(
+                Translation3::new(o[0], o[1], o[2]),
+                quat_from_wxyz([o[3], o[4], o[5], o[6]]),
+            );
+            let b = guided_translation_bias(
+                &self.initial_wrist,
+                &object,
+                &self.goal.keypoints_object[0],
+            );
+            mean[..3].copy_from_slice(b.as_slice());
+        }
+        let mut t: Vec<f64> = mean
+            .iter()
+            .zip(action)
+            .zip(&self.action_std)
+            .map(|((m, a), s)| m + *a as f64 * s)
+            .collect();
+        if self.phase == Phase::Test {
+            t[..6].copy_from_slice(&self.frozen_wrist);
+        }
+        for (v, [lo, hi]) in t.iter_mut().zip(&self.limits) {
+            *v = v.clamp(*lo, *hi);
+        }
+        t
+    }
+
+    /// Switches to test mode (the reference's `set_root_control` with the table removed): the
+    /// table is lowered out of reach, the wrist targets freeze at the current wrist coordinates,
+    /// the wrist translation gain becomes 500 and a feed-forward force of 10 × object mass acts
+    /// upward (world z expressed in the initial wrist frame).
+    pub fn enter_test_mode(&mut self) -> Result<(), SimError> {
+        self.phase = Phase::Test;
+        self.world.set_table_lowered(true);
+        self.world.set_gains(PdGains {
+            kp_translation: TEST_MODE_TRANSLATION_GAIN,
+            ..self.world.gains()
+        });
+        let up = self
+            .initial_wrist
+            .rotation
+            .inverse_transform_vector(&Vector3::new(0.0, 0.0, 10.0 * self.goal.object_mass));
+        let mut ff = vec![0.0; 51];
+        ff[..3].copy_from_slice(up.as_slice());
+        self.world.set_feedforward(&ff)?;
+        self.frozen_wrist.copy_from_slice(&self.state.q[..6]);
+        Ok(())
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Control steps since the reset.
+    pub fn steps(&self) -> usize {
+        self.step
+    }
+
+    /// The task state after the last step.
+    pub fn state(&self) -> &TaskState {
+        &self.state
+    }
+
+    /// The label.
+    pub fn label(&self) -> &GraspLabel {
+        &self.label
+    }
+
+    /// The goal.
+    pub fn goal(&self) -> &GraspGoal {
+        &self.goal
+    }
+
+    /// The world (read-only: contacts, table contact, keypoints).
+    pub fn world(&self) -> &HandWorld {
+        &self.world
+    }
+
+    /// The task settings.
+    pub fn config(&self) -> &GraspTaskConfig {
+        &self.config
+    }
+}

@@ -1,0 +1,169 @@
+//! N grasp environments stepped in parallel with rayon: one label per environment, each label
+//! repeated `envs_per_label` times. Deterministic for a given seed whatever the thread count:
+//! every environment owns its noise generator.
+
+use crate::data::labels::GraspLabel;
+use crate::data::mesh::{object_spec, MeshCollision};
+use crate::env::config::GraspTaskConfig;
+use crate::env::grasp_env::GraspEnv;
+use crate::env::reward::RewardTerms;
+use crate::sim::hand_model::HandModel;
+use crate::sim::scenarios::Xorshift;
+use crate::sim::world::{HandWorld, SimConfig, SimError};
+use rayon::prelude::*;
+use std::path::Path;
+
+/// The vectorised environments.
+pub struct VecEnv {
+    envs: Vec<GraspEnv>,
+    rngs: Vec<Xorshift>,
+    pool: rayon::ThreadPool,
+    /// Episodes reset because the simulation became non-finite, since creation.
+    pub nan_resets: usize,
+}
+
+/// The result of one vectorised step.
+#[derive(Clone, Debug, Default)]
+pub struct VecStep {
+    /// Reward per environment.
+    pub rewards: Vec<f64>,
+    /// Per environment: the episode ended (only after a non-finite reset).
+    pub dones: Vec<bool>,
+    /// Per environment: the reward terms.
+    pub terms: Vec<RewardTerms>,
+}
+
+impl VecEnv {
+    /// Builds `labels.len() × envs_per_label` environments; meshes are read from `data_dir`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        model: &HandModel,
+        sim: &SimConfig,
+        task: &GraspTaskConfig,
+        labels: &[GraspLabel],
+        envs_per_label: usize,
+        data_dir: Option<&Path>,
+        mesh_collision: MeshCollision,
+        threads: usize,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .build()?;
+        let mut jobs = Vec::new();
+        for l in labels {
+            let spec = object_spec(&l.object, data_dir, mesh_collision, sim.object_inertia)
+                .map_err(|e| anyhow::anyhow!("{}: {}", e.file, e.message))?;
+            for _ in 0..envs_per_label {
+                jobs.push((l.clone(), spec.clone()));
+            }
+        }
+        let limits = model.dof_limits();
+        let envs = pool.install(|| {
+            jobs.into_par_iter()
+                .map(|(label, spec)| {
+                    let world = HandWorld::new(model, sim.clone())?;
+                    GraspEnv::new(world, label, &spec, task.clone(), limits.clone())
+                })
+                .collect::<Result<Vec<_>, SimError>>()
+        })?;
+        let rngs = (0..envs.len())
+            .map(|i| Xorshift::new(seed.wrapping_mul(0x9E37_79B9).wrapping_add(1 + i as u64)))
+            .collect();
+        Ok(Self {
+            envs,
+            rngs,
+            pool,
+            nan_resets: 0,
+        })
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Whether there are no environments.
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    /// Observation length.
+    pub fn observation_dim(&self) -> usize {
+        self.envs.first().map_or(0, |e| e.observation_dim())
+    }
+
+    /// The environments.
+    pub fn envs(&self) -> &[GraspEnv] {
+        &self.envs
+    }
+
+    /// The per-environment noise generators (saved in checkpoints).
+    pub fn rng_states(&self) -> Vec<Xorshift> {
+        self.rngs.clone()
+    }
+
+    /// Restores the noise generators saved by [`Self::rng_states`].
+    pub fn set_rng_states(&mut self, states: Vec<Xorshift>) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            states.len() == self.rngs.len(),
+            "checkpoint has {} environment generators, this run {}",
+            states.len(),
+            self.rngs.len()
+        );
+        self.rngs = states;
+        Ok(())
+    }
+
+    /// Resets every environment; with `noise`, the reference's reset noise.
+    pub fn reset(&mut self, noise: bool) -> Result<(), SimError> {
+        let envs = &mut self.envs;
+        let rngs = &mut self.rngs;
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .zip(rngs.par_iter_mut())
+                .try_for_each(|(e, r)| e.reset(noise.then_some(r)))
+        })
+    }
+
+    /// Writes all observations, row-major (N × observation_dim).
+    pub fn observe(&self, out: &mut Vec<f32>) {
+        let dim = self.observation_dim();
+        out.resize(self.envs.len() * dim, 0.0);
+        let envs = &self.envs;
+        self.pool.install(|| {
+            out.par_chunks_mut(dim)
+                .zip(envs.par_iter())
+                .for_each_init(Vec::new, |buf, (row, e)| {
+                    e.observe(buf);
+                    row.copy_from_slice(buf);
+                })
+        });
+    }
+
+    /// Steps every environment with its action row (N × 51).
+    pub fn step(&mut self, actions: &[f32]) -> Result<VecStep, SimError> {
+        let envs = &mut self.envs;
+        let outcomes = self.pool.install(|| {
+            envs.par_iter_mut()
+                .zip(actions.par_chunks(51))
+                .map(|(e, a)| e.step(a))
+                .collect::<Result<Vec<_>, SimError>>()
+        })?;
+        let mut out = VecStep::default();
+        for o in outcomes {
+            self.nan_resets += usize::from(o.reset_after_nan);
+            out.rewards.push(o.reward.total);
+            out.dones.push(o.reset_after_nan);
+            out.terms.push(o.reward);
+        }
+        Ok(out)
+    }
+
+    /// Switches every environment to test mode (see [`GraspEnv::enter_test_mode`]).
+    pub fn enter_test_mode(&mut self) -> Result<(), SimError> {
+        let envs = &mut self.envs;
+        self.pool
+            .install(|| envs.par_iter_mut().try_for_each(|e| e.enter_test_mode()))
+    }
+}

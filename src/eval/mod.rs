@@ -1,0 +1,4 @@
+//! Physical evaluation: the grasp stability test and its metrics.
+
+pub mod grasp_test;
+pub mod runner;

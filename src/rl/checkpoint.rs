@@ -1,0 +1,78 @@
+//! What a training run writes: the policy alone (small, committed for pretrained policies) and
+//! full checkpoints (policy + optimiser + generators, for bit-for-bit resume). JSON, written
+//! atomically (temporary file, then rename).
+
+use crate::rl::normalizer::ObsNormalizer;
+use crate::rl::policy::{evaluate, PolicyLayout};
+use crate::rl::ppo::LearnerState;
+use crate::rl::random::Rng;
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+use std::path::Path;
+
+/// A trained policy: the networks, their std, and the observation statistics if used.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicySnapshot {
+    /// Parameter layout.
+    pub layout: PolicyLayout,
+    /// Flat parameters (actor, critic, std).
+    pub params: Vec<f32>,
+    /// Observation normaliser (None: raw observations, the reference's default).
+    pub normalizer: Option<ObsNormalizer>,
+}
+
+impl PolicySnapshot {
+    /// Deterministic actions (the Gaussian mean) for a batch of raw observations.
+    pub fn act_mean(&self, obs: &[f32], batch: usize) -> Vec<f32> {
+        let mut o = obs.to_vec();
+        if let Some(n) = &self.normalizer {
+            n.apply(&mut o);
+        }
+        evaluate(&self.params, &self.layout, &o, batch).0
+    }
+}
+
+/// A full training checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint<E> {
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Networks, optimiser, learning rate.
+    pub learner: LearnerState,
+    /// Observation normaliser.
+    pub normalizer: Option<ObsNormalizer>,
+    /// The learner's generator (action noise, shuffling).
+    pub rng: Rng,
+    /// The environments' generators (reset noise), opaque here.
+    pub env_rngs: E,
+    /// Environment steps taken so far.
+    pub env_steps: u64,
+}
+
+impl<E> Checkpoint<E> {
+    /// The policy part.
+    pub fn policy(&self) -> PolicySnapshot {
+        PolicySnapshot {
+            layout: self.learner.layout.clone(),
+            params: self.learner.params.clone(),
+            normalizer: self.normalizer.clone(),
+        }
+    }
+}
+
+/// Writes `value` as JSON to `path` atomically.
+pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    let text = serde_json::to_string(value)?;
+    std::fs::write(&tmp, text)
+        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot rename into place: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Reads JSON from `path`; errors name the file.
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: invalid: {e}", path.display()))
+}

@@ -1,0 +1,8 @@
+//! Reinforcement learning, independent of the task: the actor-critic, PPO, observation
+//! normalisation and the random generator. Knows nothing about hands.
+
+pub mod checkpoint;
+pub mod normalizer;
+pub mod policy;
+pub mod ppo;
+pub mod random;

@@ -1,0 +1,168 @@
+//! The grasp task's frames and the training command: features at the label pose, wrist
+//! guidance, checkpoint round trip and bit-for-bit resume.
+
+use dgrasp::data::labels::LabelSet;
+use dgrasp::data::mesh::{object_spec, MeshCollision};
+use dgrasp::env::features::{TaskState, FEATURE_DIM};
+use dgrasp::env::goal::GraspGoal;
+use dgrasp::sim::hand_model::HandModel;
+use dgrasp::sim::object::ObjectInertia;
+use dgrasp::sim::rotation::euler_xyz_to_quat;
+use dgrasp::sim::world::{HandState, HandWorld, ObjectState, SimConfig};
+use nalgebra::{Isometry3, Translation3, Vector3};
+use std::path::Path;
+use std::process::Command;
+
+#[test]
+fn features_vanish_at_the_label_pose() {
+    let set = LabelSet::load(Path::new("assets/labels/demo_labels.npz")).unwrap();
+    let model = HandModel::builtin_mano();
+    let mut world = HandWorld::new(&model, SimConfig::default()).unwrap();
+    for l in set.labels.iter().step_by(5) {
+        let spec = object_spec(
+            &l.object,
+            None,
+            MeshCollision::ConvexHull,
+            ObjectInertia::Identity,
+        )
+        .unwrap();
+        world.set_object(Some(&spec));
+        // Base at the label's wrist pose, wrist coordinates 0, fingers at the label.
+        let q = &l.grasp_qpos;
+        let base = Isometry3::from_parts(
+            Translation3::new(q[0], q[1], q[2]),
+            euler_xyz_to_quat([q[3], q[4], q[5]]),
+        );
+        let mut hq = vec![0.0; 51];
+        hq[6..].copy_from_slice(&q[6..]);
+        let o = l.object_grasp_pose;
+        world
+            .reset(
+                &base,
+                &HandState {
+                    q: hq,
+                    qd: vec![0.0; 51],
+                },
+                Some(&ObjectState::at_rest(o.position, o.quaternion)),
+            )
+            .unwrap();
+        let goal = GraspGoal::from_label(l);
+        let s = TaskState::read(&world, &goal, Vector3::from(o.position), 1.0);
+        let worst = s
+            .keypoint_offsets
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(worst < 1e-5, "keypoint offsets {worst} m at the label pose");
+        let pose = s.pose_error.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(pose < 1e-5, "pose error {pose} rad at the label pose");
+        assert!(
+            s.object_displacement.norm() < 1e-6,
+            "{}",
+            s.object_displacement.norm()
+        );
+        let mut phi = Vec::new();
+        s.features(&goal, true, &mut phi);
+        assert_eq!(phi.len(), FEATURE_DIM);
+        // Wrist above the table: (0, 0, z − 0.5) in the wrist frame keeps its length.
+        assert!(
+            (s.wrist_above_table.norm() - (world.keypoint_frames()[0].translation.z - 0.5).abs())
+                .abs()
+                < 1e-9
+        );
+    }
+}
+
+fn train(dir: &Path, extra: &[&str]) {
+    let exe = env!("CARGO_BIN_EXE_dgrasp");
+    let out = Command::new(exe)
+        .args([
+            "train-grasp",
+            "--object",
+            "101",
+            "--envs-per-label",
+            "1",
+            "--threads",
+            "2",
+            "--set",
+            "task.grasp_steps=4",
+            "--set",
+            "task.trail_steps=4",
+            "--set",
+            "eval_every=0",
+            "--set",
+            "checkpoint_every=1",
+        ])
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn resume_continues_bit_for_bit_and_checkpoints_round_trip() {
+    let tmp = tempfile::tempdir().unwrap();
+    let straight = tmp.path().join("straight");
+    let split = tmp.path().join("split");
+    train(&straight, &["--iterations", "3"]);
+    train(&split, &["--iterations", "2"]);
+    let exe = env!("CARGO_BIN_EXE_dgrasp");
+    let out = Command::new(exe)
+        .args([
+            "train-grasp",
+            "--iterations",
+            "3",
+            "--threads",
+            "1",
+            "--resume",
+        ])
+        .arg(&split)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = std::fs::read_to_string(straight.join("policy.json")).unwrap();
+    let b = std::fs::read_to_string(split.join("policy.json")).unwrap();
+    assert_eq!(a, b, "resumed run differs from the straight run");
+    let ca = std::fs::read_to_string(straight.join("checkpoints/latest.json")).unwrap();
+    let cb = std::fs::read_to_string(split.join("checkpoints/latest.json")).unwrap();
+    assert_eq!(ca, cb);
+    // The metrics log has one row per iteration after the resume too.
+    let rows = std::fs::read_to_string(split.join("metrics.csv")).unwrap();
+    assert_eq!(rows.lines().count(), 4);
+
+    // A checkpoint read back acts identically.
+    let p: dgrasp::rl::checkpoint::PolicySnapshot =
+        dgrasp::rl::checkpoint::read_json(&straight.join("policy.json")).unwrap();
+    let obs: Vec<f32> = (0..p.layout.obs_dim)
+        .map(|i| (i as f32 * 0.37).sin())
+        .collect();
+    let again: dgrasp::rl::checkpoint::PolicySnapshot = serde_json::from_str(&a).unwrap();
+    let (x, y) = (p.act_mean(&obs, 1), again.act_mean(&obs, 1));
+    assert!(x.iter().zip(&y).all(|(u, v)| u.to_bits() == v.to_bits()));
+}
+
+#[test]
+fn bad_set_keys_are_named() {
+    let exe = env!("CARGO_BIN_EXE_dgrasp");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = Command::new(exe)
+        .args(["train-grasp", "--set", "ppo.learnin_rate=1", "--out"])
+        .arg(tmp.path().join("x"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("learnin_rate") && err.contains("learning_rate"),
+        "{err}"
+    );
+}
