@@ -7,6 +7,7 @@ use crate::sim::world::SimConfig;
 use anyhow::Context;
 use clap::Subcommand;
 use std::path::PathBuf;
+use std::time::Instant;
 
 /// Benchmark subcommands.
 #[derive(Subcommand, Debug)]
@@ -31,11 +32,67 @@ pub enum BenchCommand {
         #[arg(long, value_enum, default_value_t = ArticulationKind::Fast)]
         sim_model: ArticulationKind,
     },
+    /// One PPO update on the reference batch shape (default 200 envs × 195 steps, obs 279).
+    Ppo {
+        /// Environments.
+        #[arg(long, default_value_t = 200)]
+        envs: usize,
+        /// Steps per environment.
+        #[arg(long, default_value_t = 195)]
+        steps: usize,
+        /// Repetitions (median reported).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+    },
+}
+
+/// Time of one PPO update on a synthetic rollout of the reference's batch shape.
+fn bench_ppo(envs: usize, steps: usize, obs_dim: usize, rounds: usize) -> anyhow::Result<()> {
+    use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
+    use crate::rl::random::Rng;
+    let cfg = PpoConfig::default();
+    let mut rng = Rng::new(1);
+    let mut learner = LearnerState::new(obs_dim, 51, &cfg, &mut rng);
+    let std = crate::rl::policy::action_std(&learner.params, &learner.layout).to_vec();
+    let mut rollout = Rollout::new(envs, std);
+    let t = Instant::now();
+    for _ in 0..steps {
+        let obs: Vec<f32> = (0..envs * obs_dim).map(|_| rng.normal() as f32).collect();
+        rollout.act(&learner, &obs, &mut rng, false);
+        let rewards: Vec<f64> = (0..envs).map(|_| rng.normal()).collect();
+        rollout.record(&rewards, &vec![false; envs]);
+    }
+    let act_s = t.elapsed().as_secs_f64();
+    let mut times = Vec::new();
+    for _ in 0..rounds.max(1) {
+        let mut l = learner.clone();
+        let t = Instant::now();
+        update(&mut l, &rollout, &vec![0.0; envs], &cfg, &mut rng);
+        times.push(t.elapsed().as_secs_f64());
+    }
+    learner.learning_rate = cfg.learning_rate;
+    times.sort_by(f64::total_cmp);
+    println!(
+        "ppo update, {envs} envs × {steps} steps ({} transitions, obs {obs_dim}), {} epochs × {} minibatches: median {:.3} s (min {:.3}, max {:.3}); acting {:.1} µs per env step",
+        envs * steps,
+        cfg.epochs,
+        cfg.minibatches,
+        times[times.len() / 2],
+        times[0],
+        times[times.len() - 1],
+        act_s / (envs * steps) as f64 * 1e6
+    );
+    Ok(())
 }
 
 /// Runs a bench subcommand.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
+        BenchCommand::Ppo {
+            envs,
+            steps,
+            rounds,
+        } => bench_ppo(envs, steps, crate::env::features::FEATURE_DIM, rounds),
         BenchCommand::Sim {
             steps,
             threads,

@@ -1,6 +1,7 @@
 //! The `dgrasp` command line: one subcommand per job.
 
 mod bench;
+mod eval;
 mod hand;
 mod labels;
 mod synth_labels;
@@ -24,8 +25,8 @@ enum Command {
     TrainGrasp(train_grasp::TrainGraspArgs),
     /// Fine-tune a grasping policy with motion synthesis (not built yet).
     TrainMotion(NotBuiltArgs),
-    /// Evaluate a policy or a baseline with the paper's metrics (not built yet).
-    Eval(NotBuiltArgs),
+    /// Evaluate a trained policy with the grasp stability test (success, SimDist, contact ratio).
+    Eval(eval::EvalArgs),
     /// Hand descriptions: import a URDF, show a description.
     #[command(subcommand)]
     Hand(hand::HandCommand),
@@ -52,7 +53,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::TrainGrasp(a) => train_grasp::run(a),
         Command::TrainMotion(_) => not_built("train-motion"),
-        Command::Eval(_) => not_built("eval"),
+        Command::Eval(a) => eval::run(a),
         Command::Hand(c) => hand::run(c),
         Command::Labels(c) => labels::run(c),
         Command::SynthLabels(a) => synth_labels::run(a),

@@ -85,7 +85,12 @@ impl TaskState {
         }
         let mut pose_error = Vec::with_capacity(48);
         let wrist_in_object = matrix_to_euler_xyz(&(r_o.transpose() * r_w));
-        pose_error.extend(goal.pose[..3].iter().zip(wrist_in_object).map(|(g, w)| g - w));
+        pose_error.extend(
+            goal.pose[..3]
+                .iter()
+                .zip(wrist_in_object)
+                .map(|(g, w)| g - w),
+        );
         for k in 3..48 {
             pose_error.push(goal.pose[k] - q[k + 3]);
         }
