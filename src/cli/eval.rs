@@ -5,7 +5,7 @@
 use crate::cli::train_grasp::{load_labels, mesh_collision, TrainConfig, DEMO_LABELS};
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
-use crate::eval::runner::grasp_stability;
+use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
 use crate::rl::checkpoint::{read_json, PolicySnapshot};
 use crate::sim::hand_model::HandModel;
 use std::collections::BTreeMap;
@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 /// Arguments of `dgrasp eval`.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
-    /// A run directory or a pretrained policy directory (holding `policy.json` and
-    /// `config.json`), or a `policy.json`/checkpoint file inside one.
+    /// `gt-pd` (the label pose held by PD), a run directory or a pretrained policy directory
+    /// (holding `policy.json` and `config.json`), or a `policy.json`/checkpoint file inside one.
     #[arg(long)]
     policy: PathBuf,
     /// Label file (npz or pkl; default: the built-in demo set).
@@ -65,7 +65,13 @@ fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)> {
 
 /// Runs `dgrasp eval`.
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
-    let (policy, cfg) = load_policy(&a.policy)?;
+    let gt_pd = a.policy.as_os_str() == "gt-pd";
+    let (policy, cfg) = if gt_pd {
+        (None, TrainConfig::default())
+    } else {
+        let (p, c) = load_policy(&a.policy)?;
+        (Some(p), c)
+    };
     let labels_path = a.labels.unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
     let labels = load_labels(&labels_path, a.object)?;
     let data = a.data.or_else(crate::data::default_data_dir);
@@ -84,20 +90,30 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         threads,
         cfg.seed,
     )?;
-    anyhow::ensure!(
-        venv.observation_dim() == policy.layout.obs_dim,
-        "policy expects {} observations, the task gives {}",
-        policy.layout.obs_dim,
-        venv.observation_dim()
-    );
+    if let Some(p) = &policy {
+        anyhow::ensure!(
+            venv.observation_dim() == p.layout.obs_dim,
+            "policy expects {} observations, the task gives {}",
+            p.layout.obs_dim,
+            venv.observation_dim()
+        );
+    }
     eprintln!(
-        "eval: {} labels of {}, grasp {} + test {} steps",
+        "eval: {} labels of {}, {} then test {} steps",
         labels.len(),
         labels_path.display(),
-        cfg.task.grasp_steps,
+        if gt_pd {
+            format!("GT+PD settle {GT_PD_SETTLE_STEPS}")
+        } else {
+            format!("grasp {}", cfg.task.grasp_steps)
+        },
         cfg.task.trail_steps
     );
-    let results = grasp_stability(&mut venv, &policy, cfg.task.trail_steps, |i| i)?;
+    let controller = match &policy {
+        Some(p) => Controller::Policy(p),
+        None => Controller::HoldLabel,
+    };
+    let results = grasp_stability(&mut venv, &controller, cfg.task.trail_steps, |i| i)?;
     let report = report(&results, &labels_path);
     print_table(&report);
     if let Some(path) = a.json {

@@ -9,7 +9,7 @@ use crate::data::objects::Catalogue;
 use crate::env::config::GraspTaskConfig;
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::GraspTestTotals;
-use crate::eval::runner::grasp_stability;
+use crate::eval::runner::{grasp_stability, Controller};
 use crate::rl::checkpoint::{read_json, write_json_atomic, Checkpoint, PolicySnapshot};
 use crate::rl::normalizer::ObsNormalizer;
 use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
@@ -389,7 +389,12 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
         };
         m.test_success = f64::NAN;
         if start == cfg.iterations || (cfg.eval_every > 0 && start % cfg.eval_every == 0) {
-            let results = grasp_stability(&mut venv, &policy, cfg.task.trail_steps, label_of)?;
+            let results = grasp_stability(
+                &mut venv,
+                &Controller::Policy(&policy),
+                cfg.task.trail_steps,
+                label_of,
+            )?;
             m.test_success = GraspTestTotals::of(&results).success;
         }
         append_metrics(&metrics_path, &m)?;

@@ -52,6 +52,8 @@ pub struct GraspEnv {
     frozen_wrist: [f64; 6],
     state: TaskState,
     step: usize,
+    /// Fixed PD targets (GT+PD): actions are ignored while set.
+    hold: Option<Vec<f64>>,
 }
 
 impl GraspEnv {
@@ -81,6 +83,7 @@ impl GraspEnv {
             frozen_wrist: [0.0; 6],
             state,
             step: 0,
+            hold: None,
             label,
         };
         env.reset(None)?;
@@ -118,6 +121,35 @@ impl GraspEnv {
             Some(&ObjectState::at_rest(o.position, o.quaternion)),
         )?;
         self.action_mean = q;
+        self.hold = None;
+        self.phase = Phase::Grasp;
+        self.step = 0;
+        self.read_state();
+        Ok(())
+    }
+
+    /// Places the hand directly at the label's grasp configuration (base at the label's wrist
+    /// pose, wrist coordinates 0, fingers at the label) with the object at its grasp pose, and
+    /// holds that configuration by PD (the GT+PD baseline).
+    pub fn reset_at_label(&mut self) -> Result<(), SimError> {
+        let q = &self.label.grasp_qpos;
+        self.initial_wrist = Isometry3::from_parts(
+            Translation3::new(q[0], q[1], q[2]),
+            euler_xyz_to_quat([q[3], q[4], q[5]]),
+        );
+        let mut hq = vec![0.0; 51];
+        hq[6..].copy_from_slice(&q[6..]);
+        let o = self.label.object_grasp_pose;
+        self.world.reset(
+            &self.initial_wrist,
+            &HandState {
+                q: hq.clone(),
+                qd: vec![0.0; 51],
+            },
+            Some(&ObjectState::at_rest(o.position, o.quaternion)),
+        )?;
+        self.action_mean = hq.clone();
+        self.hold = Some(hq);
         self.phase = Phase::Grasp;
         self.step = 0;
         self.read_state();
@@ -196,6 +228,13 @@ impl GraspEnv {
     /// current configuration; with wrist guidance its translation is the guided bias; in test
     /// mode the wrist targets stay frozen.
     fn targets(&self, action: &[f32]) -> Vec<f64> {
+        if let Some(hold) = &self.hold {
+            let mut t = hold.clone();
+            if self.phase == Phase::Test {
+                t[..6].copy_from_slice(&self.frozen_wrist);
+            }
+            return t;
+        }
         let mut mean = self.action_mean.clone();
         if self.phase == Phase::Grasp && !self.config.ablations.no_wrist_guidance {
             let o = &self.state.object_pose;

@@ -126,6 +126,13 @@ impl VecEnv {
         })
     }
 
+    /// Places every environment at its label's grasp pose, held by PD (GT+PD).
+    pub fn reset_at_labels(&mut self) -> Result<(), SimError> {
+        let envs = &mut self.envs;
+        self.pool
+            .install(|| envs.par_iter_mut().try_for_each(|e| e.reset_at_label()))
+    }
+
     /// Writes all observations, row-major (N × observation_dim).
     pub fn observe(&self, out: &mut Vec<f32>) {
         let dim = self.observation_dim();

@@ -6,21 +6,52 @@ use crate::eval::grasp_test::{FallTracker, GraspTestResult};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::sim::world::SimError;
 
-/// Grasp phase (`grasp_steps` of the task config), then `test_steps` in test mode; one result
-/// per environment, `label_of(env)` naming its label index.
+/// Control steps the GT+PD baseline holds the label pose with the table up before the test
+/// (lets the PD settle the label's penetrations, as the probe in `docs/sim-design.md`).
+pub const GT_PD_SETTLE_STEPS: usize = 10;
+
+/// What acts during the test.
+pub enum Controller<'a> {
+    /// A trained policy (deterministic: the Gaussian mean), starting from the label's initial
+    /// state and running the configured grasp phase.
+    Policy(&'a PolicySnapshot),
+    /// GT+PD: the hand placed at the label's grasp pose with the object at its grasp pose, held
+    /// by PD at that configuration for [`GT_PD_SETTLE_STEPS`].
+    HoldLabel,
+}
+
+impl Controller<'_> {
+    fn act(&self, obs: &[f32], n: usize) -> Vec<f32> {
+        match self {
+            Self::Policy(p) => p.act_mean(obs, n),
+            Self::HoldLabel => vec![0.0; n * 51],
+        }
+    }
+}
+
+/// Grasp phase, then `test_steps` in test mode; one result per environment, `label_of(env)`
+/// naming its label index.
 pub fn grasp_stability(
     venv: &mut VecEnv,
-    policy: &PolicySnapshot,
+    controller: &Controller,
     test_steps: usize,
     label_of: impl Fn(usize) -> usize,
 ) -> Result<Vec<GraspTestResult>, SimError> {
     let n = venv.len();
-    let grasp_steps = venv.envs().first().map_or(0, |e| e.config().grasp_steps);
-    venv.reset(false)?;
+    let grasp_steps = match controller {
+        Controller::Policy(_) => {
+            venv.reset(false)?;
+            venv.envs().first().map_or(0, |e| e.config().grasp_steps)
+        }
+        Controller::HoldLabel => {
+            venv.reset_at_labels()?;
+            GT_PD_SETTLE_STEPS
+        }
+    };
     let mut obs = Vec::new();
     for _ in 0..grasp_steps {
         venv.observe(&mut obs);
-        let a = policy.act_mean(&obs, n);
+        let a = controller.act(&obs, n);
         venv.step(&a)?;
     }
     let contact_ratio: Vec<f64> = venv
@@ -40,7 +71,7 @@ pub fn grasp_stability(
     let mut trackers = vec![FallTracker::default(); n];
     for _ in 0..test_steps {
         venv.observe(&mut obs);
-        let a = policy.act_mean(&obs, n);
+        let a = controller.act(&obs, n);
         venv.step(&a)?;
         for (t, e) in trackers.iter_mut().zip(venv.envs()) {
             let p = e.state().object_pose;
