@@ -33,6 +33,9 @@ pub struct EvalArgs {
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// For `gt-pd`: override a setting of the default config, e.g. `--set sim.dt=0.00222`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
 }
 
 /// The policy and the settings it was trained with.
@@ -67,7 +70,11 @@ fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)> {
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let gt_pd = a.policy.as_os_str() == "gt-pd";
     let (policy, cfg) = if gt_pd {
-        (None, TrainConfig::default())
+        let mut value = serde_json::to_value(TrainConfig::default())?;
+        for s in &a.sets {
+            crate::cli::train_grasp::apply_set(&mut value, s)?;
+        }
+        (None, serde_json::from_value(value)?)
     } else {
         let (p, c) = load_policy(&a.policy)?;
         (Some(p), c)
