@@ -5,6 +5,7 @@ pub mod config;
 pub mod features;
 pub mod goal;
 pub mod grasp_env;
+pub mod motion_synthesis;
 pub mod reward;
 pub mod vec_env;
 pub mod wrist_guidance;
