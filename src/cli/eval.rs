@@ -33,6 +33,9 @@ pub struct EvalArgs {
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Record every episode (npz per label, plus GraspXL's layout) into this directory.
+    #[arg(long)]
+    record: Option<PathBuf>,
     /// For `gt-pd`: override a setting of the default config, e.g. `--set sim.dt=0.00222`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
@@ -120,7 +123,25 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         Some(p) => Controller::Policy(p),
         None => Controller::HoldLabel,
     };
-    let results = grasp_stability(&mut venv, &controller, cfg.task.trail_steps, |i| i)?;
+    let (results, records) = grasp_stability(
+        &mut venv,
+        &controller,
+        cfg.task.trail_steps,
+        |i| i,
+        a.record.is_some(),
+    )?;
+    if let Some(dir) = &a.record {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
+        for r in &records {
+            r.write(&dir.join(format!("episode_{:04}.npz", r.label)))?;
+            r.to_graspxl().write_npz(
+                &dir.join(format!("episode_{:04}.graspxl.npz", r.label)),
+                &[],
+            )?;
+        }
+        eprintln!("recorded {} episodes in {}", records.len(), dir.display());
+    }
     let report = report(&results, &labels_path);
     print_table(&report);
     if let Some(path) = a.json {

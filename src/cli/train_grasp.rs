@@ -394,7 +394,9 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
                 &Controller::Policy(&policy),
                 cfg.task.trail_steps,
                 label_of,
-            )?;
+                false,
+            )?
+            .0;
             m.test_success = GraspTestTotals::of(&results).success;
         }
         append_metrics(&metrics_path, &m)?;

@@ -286,6 +286,11 @@ impl GraspEnv {
         Ok(())
     }
 
+    /// The episode's initial wrist frame (the hand base), world.
+    pub fn initial_wrist(&self) -> Isometry3<f64> {
+        self.initial_wrist
+    }
+
     /// The current phase.
     pub fn phase(&self) -> Phase {
         self.phase

@@ -1,8 +1,10 @@
 //! Runs the grasp stability test on vectorised environments with a policy acting
 //! deterministically (the Gaussian mean).
 
+use crate::env::grasp_env::Phase;
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::{FallTracker, GraspTestResult};
+use crate::eval::recording::EpisodeRecord;
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::sim::world::SimError;
 
@@ -29,14 +31,28 @@ impl Controller<'_> {
     }
 }
 
+/// Appends the current step of every environment to its record.
+fn record_step(venv: &VecEnv, records: &mut [EpisodeRecord]) {
+    for (r, e) in records.iter_mut().zip(venv.envs()) {
+        let s = e.state();
+        r.qpos.push(s.q.clone());
+        r.keypoints.push(s.keypoints_world.clone());
+        r.object_pose.push(s.object_pose);
+        r.contacts.push(s.touching.clone());
+        r.impulses.push(s.impulses.clone());
+        r.phase.push(f64::from(u8::from(e.phase() == Phase::Test)));
+    }
+}
+
 /// Grasp phase, then `test_steps` in test mode; one result per environment, `label_of(env)`
-/// naming its label index.
+/// naming its label index. With `record`, every control step of every episode is recorded.
 pub fn grasp_stability(
     venv: &mut VecEnv,
     controller: &Controller,
     test_steps: usize,
     label_of: impl Fn(usize) -> usize,
-) -> Result<Vec<GraspTestResult>, SimError> {
+    record: bool,
+) -> Result<(Vec<GraspTestResult>, Vec<EpisodeRecord>), SimError> {
     let n = venv.len();
     let grasp_steps = match controller {
         Controller::Policy(_) => {
@@ -48,11 +64,36 @@ pub fn grasp_stability(
             GT_PD_SETTLE_STEPS
         }
     };
+    let mut records: Vec<EpisodeRecord> = if record {
+        venv.envs()
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let b = e.initial_wrist();
+                let t = b.translation.vector;
+                let q = crate::sim::rotation::quat_to_wxyz(&b.rotation);
+                EpisodeRecord {
+                    label: label_of(i),
+                    object: e.label().object.id,
+                    base_pose: [t.x, t.y, t.z, q[0], q[1], q[2], q[3]],
+                    ..Default::default()
+                }
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    if record {
+        record_step(venv, &mut records);
+    }
     let mut obs = Vec::new();
     for _ in 0..grasp_steps {
         venv.observe(&mut obs);
         let a = controller.act(&obs, n);
         venv.step(&a)?;
+        if record {
+            record_step(venv, &mut records);
+        }
     }
     let contact_ratio: Vec<f64> = venv
         .envs()
@@ -80,8 +121,11 @@ pub fn grasp_stability(
                 e.world().contacts().object_touches_table,
             );
         }
+        if record {
+            record_step(venv, &mut records);
+        }
     }
-    Ok(trackers
+    let results = trackers
         .iter()
         .zip(venv.envs())
         .enumerate()
@@ -93,5 +137,6 @@ pub fn grasp_stability(
             contact_ratio: contact_ratio[i],
             held_steps: t.held_steps(),
         })
-        .collect())
+        .collect();
+    Ok((results, records))
 }

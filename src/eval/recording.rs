@@ -1,0 +1,239 @@
+//! Recorded episodes: per control step the hand configuration, keypoints, object pose, contacts
+//! and phase, written as npz; and their conversion to GraspXL's sequence layout (MANO axis-angle).
+
+use crate::data::arrays::{Array, ArrayError, ArrayFile};
+use crate::sim::rotation::euler_xyz_to_quat;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use std::path::Path;
+
+/// One recorded episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeRecord {
+    /// Label index in its file.
+    pub label: usize,
+    /// Object id.
+    pub object: u32,
+    /// The hand base (initial wrist frame), world: position (3), quaternion w, x, y, z (4).
+    pub base_pose: [f64; 7],
+    /// Per step: hand coordinates (51, base-relative).
+    pub qpos: Vec<Vec<f64>>,
+    /// Per step: the 21 keypoints, world (63, m).
+    pub keypoints: Vec<Vec<f64>>,
+    /// Per step: object position and quaternion w, x, y, z (7), world.
+    pub object_pose: Vec<[f64; 7]>,
+    /// Per step: contact link touching the object (16, 0/1).
+    pub contacts: Vec<Vec<f64>>,
+    /// Per step: contact impulse per link (16, N·s at the reference step).
+    pub impulses: Vec<Vec<f64>>,
+    /// Per step: 0 grasp phase, 1 test/motion phase.
+    pub phase: Vec<f64>,
+}
+
+fn array(rows: &[Vec<f64>], width: usize) -> Array {
+    Array {
+        shape: vec![rows.len(), width],
+        data: rows.iter().flatten().copied().collect(),
+    }
+}
+
+impl EpisodeRecord {
+    /// Number of recorded steps.
+    pub fn len(&self) -> usize {
+        self.phase.len()
+    }
+
+    /// Whether nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.phase.is_empty()
+    }
+
+    /// The episode as named arrays.
+    pub fn to_arrays(&self) -> ArrayFile {
+        let mut f = ArrayFile::default();
+        let obj: Vec<Vec<f64>> = self.object_pose.iter().map(|p| p.to_vec()).collect();
+        for (name, a) in [
+            ("qpos", array(&self.qpos, 51)),
+            ("keypoints", array(&self.keypoints, 63)),
+            ("object_pose", array(&obj, 7)),
+            ("contacts", array(&self.contacts, 16)),
+            ("impulses", array(&self.impulses, 16)),
+            (
+                "phase",
+                Array {
+                    shape: vec![self.phase.len()],
+                    data: self.phase.clone(),
+                },
+            ),
+            (
+                "base_pose",
+                Array {
+                    shape: vec![7],
+                    data: self.base_pose.to_vec(),
+                },
+            ),
+            (
+                "label",
+                Array {
+                    shape: vec![2],
+                    data: vec![self.label as f64, self.object as f64],
+                },
+            ),
+        ] {
+            f.arrays.insert(name.to_string(), a);
+        }
+        f
+    }
+
+    /// Writes the episode as npz.
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        self.to_arrays().write_npz(path, &["phase"])
+    }
+
+    /// Reads an episode written by [`Self::write`]; errors name the file and the array.
+    pub fn read(path: &Path) -> Result<Self, ArrayError> {
+        let f = ArrayFile::read(path)?;
+        let n = f.get("phase")?.rows();
+        let rows = |name: &str, w: usize| -> Result<Vec<Vec<f64>>, ArrayError> {
+            let a = f.get_shaped(name, n, w)?;
+            Ok((0..n).map(|i| a.row(i).to_vec()).collect())
+        };
+        let obj = rows("object_pose", 7)?;
+        let base = f.get_shaped("base_pose", 7, 1)?;
+        let label = f.get_shaped("label", 2, 1)?;
+        Ok(Self {
+            label: label.data[0] as usize,
+            object: label.data[1] as u32,
+            base_pose: std::array::from_fn(|k| base.data[k]),
+            qpos: rows("qpos", 51)?,
+            keypoints: rows("keypoints", 63)?,
+            object_pose: obj.iter().map(|r| std::array::from_fn(|k| r[k])).collect(),
+            contacts: rows("contacts", 16)?,
+            impulses: rows("impulses", 16)?,
+            phase: f.get("phase")?.data.clone(),
+        })
+    }
+
+    /// GraspXL's sequence layout (aitviewer-style): `right_hand.trans` (T×3, the wrist joint's
+    /// world position), `right_hand.rot` (T×3, global wrist rotation as axis-angle),
+    /// `right_hand.pose` (T×45, the 15 finger joints as axis-angle in MANO's order index,
+    /// middle, little, ring, thumb), `object.trans` (T×3), `object.rot` (T×3 axis-angle).
+    /// MANO's `trans` is the wrist minus the shape's rest wrist joint, which needs the MANO
+    /// model: add that constant offset when feeding a MANO layer.
+    pub fn to_graspxl(&self) -> ArrayFile {
+        let base = Isometry3::from_parts(
+            nalgebra::Translation3::new(self.base_pose[0], self.base_pose[1], self.base_pose[2]),
+            crate::sim::rotation::quat_from_wxyz([
+                self.base_pose[3],
+                self.base_pose[4],
+                self.base_pose[5],
+                self.base_pose[6],
+            ]),
+        );
+        let (mut trans, mut rot, mut pose, mut otrans, mut orot) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for (q, o) in self.qpos.iter().zip(&self.object_pose) {
+            let wrist = base * nalgebra::Point3::new(q[0], q[1], q[2]);
+            trans.extend([wrist.x, wrist.y, wrist.z]);
+            let r = base.rotation * euler_xyz_to_quat([q[3], q[4], q[5]]);
+            rot.extend(r.scaled_axis().iter());
+            pose.extend(mano_finger_pose(q));
+            otrans.extend([o[0], o[1], o[2]]);
+            let oq = crate::sim::rotation::quat_from_wxyz([o[3], o[4], o[5], o[6]]);
+            orot.extend(oq.scaled_axis().iter());
+        }
+        let t = self.len();
+        let mut f = ArrayFile::default();
+        for (name, data, w) in [
+            ("right_hand.trans", trans, 3),
+            ("right_hand.rot", rot, 3),
+            ("right_hand.pose", pose, 45),
+            ("object.trans", otrans, 3),
+            ("object.rot", orot, 3),
+        ] {
+            f.arrays.insert(
+                name.to_string(),
+                Array {
+                    shape: vec![t, w],
+                    data,
+                },
+            );
+        }
+        f
+    }
+}
+
+/// Our finger order (index, middle, ring, little, thumb) → MANO's (index, middle, little, ring,
+/// thumb): MANO block k takes our finger `MANO_FROM_OURS[k]`.
+pub const MANO_FROM_OURS: [usize; 5] = [0, 1, 3, 2, 4];
+
+/// The 45 finger coordinates (our Euler XYZ, 15 joints) as MANO axis-angle in MANO's finger
+/// order.
+pub fn mano_finger_pose(q: &[f64]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(45);
+    for &finger in &MANO_FROM_OURS {
+        for joint in 0..3 {
+            let i = 6 + finger * 9 + joint * 3;
+            let r: UnitQuaternion<f64> = euler_xyz_to_quat([q[i], q[i + 1], q[i + 2]]);
+            let aa: Vector3<f64> = r.scaled_axis();
+            out.extend(aa.iter());
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn euler_to_axis_angle_matches_hand_computed_cases() {
+        let mut q = vec![0.0; 51];
+        // Index MCP: Rz(π/2) → axis-angle (0, 0, π/2).
+        q[6..9].copy_from_slice(&[0.0, 0.0, std::f64::consts::FRAC_PI_2]);
+        // Ring MCP: Rx(π/2)·Ry(π/2) is a 120° rotation about (1, 1, 1)/√3.
+        q[24..27].copy_from_slice(&[
+            std::f64::consts::FRAC_PI_2,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+        ]);
+        // Little MCP: Rx(0.3).
+        q[33..36].copy_from_slice(&[0.3, 0.0, 0.0]);
+        let p = mano_finger_pose(&q);
+        let close = |a: &[f64], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+        assert!(close(&p[0..3], [0.0, 0.0, std::f64::consts::FRAC_PI_2]));
+        // MANO block 2 is our little finger, block 3 our ring finger.
+        assert!(close(&p[18..21], [0.3, 0.0, 0.0]), "{:?}", &p[18..21]);
+        let c = 2.0 * std::f64::consts::PI / 3.0 / 3f64.sqrt();
+        assert!(close(&p[27..30], [c, c, c]), "{:?}", &p[27..30]);
+        assert!(p[3..18].iter().all(|v| v.abs() < 1e-12));
+    }
+
+    #[test]
+    fn an_episode_round_trips_through_npz() {
+        let mut e = EpisodeRecord {
+            label: 3,
+            object: 101,
+            base_pose: [0.4, 0.1, 0.7, 1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        for s in 0..5 {
+            let v = s as f64 * 0.1;
+            e.qpos.push((0..51).map(|i| v + i as f64 * 1e-3).collect());
+            e.keypoints
+                .push((0..63).map(|i| v - i as f64 * 1e-3).collect());
+            e.object_pose.push([0.5, 0.0, 0.55 + v, 1.0, 0.0, 0.0, 0.0]);
+            e.contacts
+                .push((0..16).map(|i| f64::from(u8::from(i % 3 == 0))).collect());
+            e.impulses.push(vec![v; 16]);
+            e.phase.push(f64::from(u8::from(s > 2)));
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("episode.npz");
+        e.write(&p).unwrap();
+        assert_eq!(EpisodeRecord::read(&p).unwrap(), e);
+        let g = e.to_graspxl();
+        assert_eq!(g.arrays["right_hand.pose"].shape, vec![5, 45]);
+        // Identity base: the wrist translation is the first three coordinates.
+        assert!((g.arrays["right_hand.trans"].data[3] - (0.4 + 0.1)).abs() < 1e-12);
+    }
+}
