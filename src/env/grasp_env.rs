@@ -104,52 +104,43 @@ impl GraspEnv {
                 *v += (rng.uniform() * 2.0 - 1.0) * c.reset_noise_rotation;
             }
         }
-        // The base sits at the (noisy) initial wrist pose; the wrist coordinates start at 0.
-        self.initial_wrist = Isometry3::from_parts(
-            Translation3::new(init[0], init[1], init[2]),
-            euler_xyz_to_quat([init[3], init[4], init[5]]),
-        );
-        let mut q = vec![0.0; 51];
-        q[6..].copy_from_slice(&init[6..]);
         let o = self.label.object_initial_pose;
-        self.world.reset(
-            &self.initial_wrist,
-            &HandState {
-                q: q.clone(),
-                qd: vec![0.0; 51],
-            },
-            Some(&ObjectState::at_rest(o.position, o.quaternion)),
-        )?;
-        self.action_mean = q;
-        self.hold = None;
-        self.phase = Phase::Grasp;
-        self.step = 0;
-        self.read_state();
-        Ok(())
+        self.place(&init, o, false)
     }
 
     /// Places the hand directly at the label's grasp configuration (base at the label's wrist
     /// pose, wrist coordinates 0, fingers at the label) with the object at its grasp pose, and
     /// holds that configuration by PD (the GT+PD baseline).
     pub fn reset_at_label(&mut self) -> Result<(), SimError> {
-        let q = &self.label.grasp_qpos;
+        let q = self.label.grasp_qpos.clone();
+        self.place(&q, self.label.object_grasp_pose, true)
+    }
+
+    /// Starts an episode with the base at the wrist pose of `hand` (51 world-frame label
+    /// coordinates), wrist coordinates 0 relative to it, fingers at `hand[6..]`, zero velocity,
+    /// and the object at rest at `object`; `hold` fixes the PD targets at that configuration.
+    fn place(
+        &mut self,
+        hand: &[f64],
+        object: crate::data::labels::Pose7,
+        hold: bool,
+    ) -> Result<(), SimError> {
         self.initial_wrist = Isometry3::from_parts(
-            Translation3::new(q[0], q[1], q[2]),
-            euler_xyz_to_quat([q[3], q[4], q[5]]),
+            Translation3::new(hand[0], hand[1], hand[2]),
+            euler_xyz_to_quat([hand[3], hand[4], hand[5]]),
         );
-        let mut hq = vec![0.0; 51];
-        hq[6..].copy_from_slice(&q[6..]);
-        let o = self.label.object_grasp_pose;
+        let mut q = vec![0.0; 51];
+        q[6..].copy_from_slice(&hand[6..]);
         self.world.reset(
             &self.initial_wrist,
             &HandState {
-                q: hq.clone(),
+                q: q.clone(),
                 qd: vec![0.0; 51],
             },
-            Some(&ObjectState::at_rest(o.position, o.quaternion)),
+            Some(&ObjectState::at_rest(object.position, object.quaternion)),
         )?;
-        self.action_mean = hq.clone();
-        self.hold = Some(hq);
+        self.hold = hold.then(|| q.clone());
+        self.action_mean = q;
         self.phase = Phase::Grasp;
         self.step = 0;
         self.read_state();
