@@ -19,17 +19,9 @@ fn psi_brings_a_held_object_to_its_target() {
         w.step_control().unwrap();
     }
     // Motion mode as the reference's set_root_control: gain 500, 10·m upward feed-forward.
-    w.set_gains(PdGains {
-        kp_translation: 500.0,
-        ..PdGains::REFERENCE
-    });
+    // Test-mode wrist control: translation gain 500, 10 × mass upward feed-forward.
+    w.set_wrist_lift(500.0, 10.0 * mass);
     let base = palm_up_base();
-    let up = base
-        .rotation
-        .inverse_transform_vector(&Vector3::new(0.0, 0.0, 10.0 * mass));
-    let mut ff = vec![0.0; 51];
-    ff[..3].copy_from_slice(up.as_slice());
-    w.set_feedforward(&ff).unwrap();
     let pose = |w: &HandWorld| {
         let o = w.object_state().unwrap();
         Isometry3::from_parts(

@@ -67,16 +67,8 @@ fn holding_and_lifting_stay_close_to_the_reference() {
     let mut worst_gap = 0.0f64;
     for w in [&mut fast, &mut reference] {
         reset_palm_hold(w, mass).unwrap();
-        w.set_gains(PdGains {
-            kp_translation: 500.0,
-            ..PdGains::REFERENCE
-        });
-        let up = palm_up_base()
-            .rotation
-            .inverse_transform_vector(&Vector3::new(0.0, 0.0, 10.0 * mass));
-        let mut ff = vec![0.0; 51];
-        ff[..3].copy_from_slice(&[up.x, up.y, up.z]);
-        w.set_feedforward(&ff).unwrap();
+        // Test-mode wrist control: translation gain 500, 10 × mass upward feed-forward.
+        w.set_wrist_lift(500.0, 10.0 * mass);
     }
     let mut t = palm_hold_targets(&model, 0.7);
     for s in 0..100 {

@@ -6,7 +6,6 @@ use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
 use dgrasp::sim::scenarios::*;
 use dgrasp::sim::world::*;
-use nalgebra::Vector3;
 
 /// Both articulations: every physical property is checked on each.
 const KINDS: [ArticulationKind; 2] = [ArticulationKind::Fast, ArticulationKind::Reference];
@@ -90,17 +89,8 @@ fn lift_and_hold(kind: ArticulationKind, mass: f64) -> (f64, f64) {
     let (model, mut w) = world(kind);
     reset_palm_hold(&mut w, mass).unwrap();
     let z0 = w.object_state().unwrap().position[2];
-    // Test-mode wrist control: translation gain 500 and a feed-forward of 10 × mass upward.
-    w.set_gains(PdGains {
-        kp_translation: 500.0,
-        ..PdGains::REFERENCE
-    });
-    let up = palm_up_base()
-        .rotation
-        .inverse_transform_vector(&Vector3::new(0.0, 0.0, 10.0 * mass));
-    let mut ff = vec![0.0; 51];
-    ff[..3].copy_from_slice(&[up.x, up.y, up.z]);
-    w.set_feedforward(&ff).unwrap();
+    // Test-mode wrist control: translation gain 500, 10 × mass upward feed-forward.
+    w.set_wrist_lift(500.0, 10.0 * mass);
     let mut t = palm_hold_targets(&model, 0.7);
     w.set_targets(&t).unwrap();
     for s in 0..50 {

@@ -105,8 +105,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 ArticulationKind::Fast => SimConfig::fast(),
                 ArticulationKind::Reference => SimConfig::reference(),
             };
-            let all = threads
-                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let all = crate::cli::threads_or_all(threads);
             let mut report = serde_json::Map::new();
             println!(
                 "simulator: {:?} articulation, dt {} s × {} substeps, {} solver iteration(s), {} PGS pass(es)",

@@ -85,9 +85,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let labels_path = a.labels.unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
     let labels = load_labels(&labels_path, a.object)?;
     let data = a.data.or_else(crate::data::default_data_dir);
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();
     let mut venv = VecEnv::new(
         &model,

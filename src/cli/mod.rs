@@ -68,6 +68,11 @@ pub fn main() -> ExitCode {
     }
 }
 
+/// The thread count asked for, or all cores.
+fn threads_or_all(threads: Option<usize>) -> usize {
+    threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
 fn not_built(name: &str) -> anyhow::Result<()> {
     anyhow::bail!("`dgrasp {name}` is not built yet (see the issue tracker); nothing was run")
 }

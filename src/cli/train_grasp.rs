@@ -253,9 +253,7 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
     if args.resume.is_some() {
         write_json_atomic(&run_dir.join("config.json"), &cfg)?;
     }
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = crate::cli::threads_or_all(args.threads);
     let data_dir = inputs.data.clone().or_else(crate::data::default_data_dir);
     let labels = load_labels(&inputs.labels, inputs.object)?;
     let model = HandModel::builtin_mano();

@@ -11,7 +11,7 @@ use crate::env::wrist_guidance::guided_translation_bias;
 use crate::sim::object::ObjectSpec;
 use crate::sim::rotation::{euler_xyz_to_quat, quat_from_wxyz};
 use crate::sim::scenarios::Xorshift;
-use crate::sim::world::{HandState, HandWorld, ObjectState, PdGains, SimError};
+use crate::sim::world::{HandState, HandWorld, ObjectState, SimError};
 use nalgebra::{Isometry3, Translation3, Vector3};
 
 /// Wrist translation stiffness in test mode (N/m; the reference's `set_root_control`).
@@ -262,17 +262,8 @@ impl GraspEnv {
     pub fn enter_test_mode(&mut self) -> Result<(), SimError> {
         self.phase = Phase::Test;
         self.world.set_table_lowered(true);
-        self.world.set_gains(PdGains {
-            kp_translation: TEST_MODE_TRANSLATION_GAIN,
-            ..self.world.gains()
-        });
-        let up = self
-            .initial_wrist
-            .rotation
-            .inverse_transform_vector(&Vector3::new(0.0, 0.0, 10.0 * self.goal.object_mass));
-        let mut ff = vec![0.0; 51];
-        ff[..3].copy_from_slice(up.as_slice());
-        self.world.set_feedforward(&ff)?;
+        self.world
+            .set_wrist_lift(TEST_MODE_TRANSLATION_GAIN, 10.0 * self.goal.object_mass);
         self.frozen_wrist.copy_from_slice(&self.state.q[..6]);
         Ok(())
     }

@@ -229,6 +229,8 @@ pub struct HandWorld {
     state: PhysicsState,
     pristine: PhysicsState,
     hand: HandArticulation,
+    /// The base pose given at the last reset (f64, as the caller gave it).
+    base: Isometry3<f64>,
     kin: Kinematics,
     limits: Vec<[f64; 2]>,
     table: RigidBodyHandle,
@@ -335,6 +337,7 @@ impl HandWorld {
             pristine: st.clone(),
             state: st,
             hand,
+            base: Isometry3::identity(),
             kin: Kinematics::new(model),
             limits: model.dof_limits(),
             table,
@@ -454,6 +457,7 @@ impl HandWorld {
             }
         }
         self.state = self.pristine.clone();
+        self.base = *base_pose;
         self.state.bodies[self.hand.base].set_position(pose_from_iso(base_pose), true);
         for &idx in &self.hand.multibodies {
             let mb = self
@@ -614,6 +618,19 @@ impl HandWorld {
     /// Sets the PD gains until the next reset (evaluation raises the wrist translation gain).
     pub fn set_gains(&mut self, gains: PdGains) {
         self.gains = gains;
+    }
+
+    /// Wrist lift control, the reference's `set_root_control` (evaluation and motion): wrist
+    /// translation stiffness `kp_translation` (N/m) and a constant feed-forward of
+    /// `upward_force` (N) along world +z on the three wrist translation coordinates, expressed in
+    /// the base frame. The other gains and feed-forward terms are unchanged.
+    pub fn set_wrist_lift(&mut self, kp_translation: f64, upward_force: f64) {
+        self.gains.kp_translation = kp_translation;
+        let up = self
+            .base
+            .rotation
+            .inverse_transform_vector(&Vector3::new(0.0, 0.0, upward_force));
+        self.feedforward[..3].copy_from_slice(up.as_slice());
     }
 
     /// The PD gains in force.
