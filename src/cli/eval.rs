@@ -1,20 +1,30 @@
 //! `dgrasp eval`: the grasp stability test of a trained policy on a label file, as a table per
 //! object and JSON (`total.success`, `total.sim_dist_mm`, `total.sim_dist_std_mm`,
-//! `total.contact_ratio`, `total.n_labels`; per object the same; `successful_labels`).
+//! `total.contact_ratio`, `total.interpenetration_cm3`, `total.n_labels`; per object the same;
+//! `successful_labels`; `per_label`).
 
-use crate::cli::train_grasp::{load_labels, mesh_collision, TrainConfig, DEMO_LABELS};
+use crate::cli::progress::Progress;
+use crate::cli::train_grasp::{load_labels_indexed, mesh_collision, TrainConfig, DEMO_LABELS};
+use crate::data::labels::GraspLabel;
+use crate::data::mesh::object_spec;
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
+use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
+use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
 use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
 use crate::rl::checkpoint::{read_json, PolicySnapshot};
+use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
+use crate::sim::kinematics::Kinematics;
+use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `dgrasp eval`.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
-    /// `gt-pd` (the label pose held by PD), a run directory or a pretrained policy directory
+    /// `gt-pd` (the label pose held by PD), `gt-ik` (the label corrected by IK onto the object
+    /// surface, then held by PD), a run directory or a pretrained policy directory
     /// (holding `policy.json` and `config.json`), or a `policy.json`/checkpoint file inside one.
     #[arg(long)]
     policy: PathBuf,
@@ -36,7 +46,18 @@ pub struct EvalArgs {
     /// Record every episode (npz per label, plus GraspXL's layout) into this directory.
     #[arg(long)]
     record: Option<PathBuf>,
-    /// For `gt-pd`: override a setting of the default config, e.g. `--set sim.dt=0.00222`.
+    /// Measure interpenetration with the visual meshes of this URDF (e.g.
+    /// `../shared/data/mano/mano_mean.urdf`, the MANO link STLs); default: the built-in hand's
+    /// collision shapes.
+    #[arg(long)]
+    hand_meshes: Option<PathBuf>,
+    /// Sampling spacing of the interpenetration metric (mm).
+    #[arg(long, default_value_t = 1.0)]
+    penetration_resolution_mm: f64,
+    /// Labels simulated together per batch (the progress bar advances per batch).
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// For `gt-pd`/`gt-ik`: override a setting of the default config, e.g. `--set sim.dt=0.00222`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
 }
@@ -71,7 +92,8 @@ fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)> {
 
 /// Runs `dgrasp eval`.
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
-    let gt_pd = a.policy.as_os_str() == "gt-pd";
+    let gt_ik = a.policy.as_os_str() == "gt-ik";
+    let gt_pd = gt_ik || a.policy.as_os_str() == "gt-pd";
     let (policy, cfg) = if gt_pd {
         let mut value = serde_json::to_value(TrainConfig::default())?;
         for s in &a.sets {
@@ -83,35 +105,51 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         (Some(p), c)
     };
     let labels_path = a.labels.unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
-    let labels = load_labels(&labels_path, a.object)?;
+    let (file_index, mut labels) = load_labels_indexed(&labels_path, a.object)?;
     let data = a.data.or_else(crate::data::default_data_dir);
     let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();
-    let mut venv = VecEnv::new(
-        &model,
-        &cfg.sim,
-        &cfg.task,
-        &labels,
-        1,
-        data.as_deref(),
-        mesh_collision(&cfg.mesh_collision)?,
-        threads,
-        cfg.seed,
-    )?;
-    if let Some(p) = &policy {
-        anyhow::ensure!(
-            venv.observation_dim() == p.layout.obs_dim,
-            "policy expects {} observations, the task gives {}",
-            p.layout.obs_dim,
-            venv.observation_dim()
-        );
+    if gt_ik {
+        labels = correct_labels(&model, &labels, data.as_deref(), &cfg)?;
     }
+    let h = a.penetration_resolution_mm * 1e-3;
+    anyhow::ensure!(
+        h > 0.0 && h.is_finite(),
+        "--penetration-resolution-mm: expected a positive number of millimetres, got {}",
+        a.penetration_resolution_mm
+    );
+    let hand_solids = match &a.hand_meshes {
+        Some(urdf) => {
+            let m = crate::sim::urdf::load_urdf(urdf, &crate::sim::urdf::HandAnnotations::mano())?;
+            anyhow::ensure!(
+                m.links.len() == model.links.len()
+                    && m.links
+                        .iter()
+                        .zip(&model.links)
+                        .all(|(x, y)| x.name == y.name),
+                "{}: its links differ from the built-in hand's; expected the MANO mean hand",
+                urdf.display()
+            );
+            let dir = urdf.parent().unwrap_or(Path::new("."));
+            HandSolids::from_model(&m, HandVolumeSource::Visual, dir, h)?
+        }
+        None => HandSolids::from_model(&model, HandVolumeSource::Collision, Path::new("."), h)?,
+    };
+    let probe = InterpenetrationProbe::new(
+        hand_solids,
+        labels.iter().map(|l| &l.object),
+        data.as_deref(),
+        h,
+    )?;
     eprintln!(
         "eval: {} labels of {}, {} then test {} steps",
         labels.len(),
         labels_path.display(),
         if gt_pd {
-            format!("GT+PD settle {GT_PD_SETTLE_STEPS}")
+            format!(
+                "{} settle {GT_PD_SETTLE_STEPS}",
+                if gt_ik { "GT+IK" } else { "GT+PD" }
+            )
         } else {
             format!("grasp {}", cfg.task.grasp_steps)
         },
@@ -121,13 +159,47 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         Some(p) => Controller::Policy(p),
         None => Controller::HoldLabel,
     };
-    let (results, records) = grasp_stability(
-        &mut venv,
-        &controller,
-        cfg.task.trail_steps,
-        |i| i,
-        a.record.is_some(),
-    )?;
+    let mut results = Vec::new();
+    let mut records = Vec::new();
+    let progress = Progress::new("labels", labels.len(), 0);
+    let batch = a.batch.max(1);
+    for first in (0..labels.len()).step_by(batch) {
+        let part = &labels[first..(first + batch).min(labels.len())];
+        let mut venv = VecEnv::new(
+            &model,
+            &cfg.sim,
+            &cfg.task,
+            part,
+            1,
+            data.as_deref(),
+            mesh_collision(&cfg.mesh_collision)?,
+            threads,
+            cfg.seed,
+        )?;
+        if let Some(p) = &policy {
+            anyhow::ensure!(
+                venv.observation_dim() == p.layout.obs_dim,
+                "policy expects {} observations, the task gives {}",
+                p.layout.obs_dim,
+                venv.observation_dim()
+            );
+        }
+        let (r, rec) = grasp_stability(
+            &mut venv,
+            &controller,
+            cfg.task.trail_steps,
+            |i| file_index[first + i],
+            Some(&probe),
+            a.record.is_some(),
+        )?;
+        results.extend(r);
+        records.extend(rec);
+        let ok = results.iter().filter(|r| r.success).count();
+        progress.report(
+            results.len(),
+            &format!("success so far {ok}/{}", results.len()),
+        );
+    }
     if let Some(dir) = &a.record {
         std::fs::create_dir_all(dir)
             .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
@@ -148,6 +220,36 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         eprintln!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// The GT+IK correction of every label against its simulation object; prints the residuals.
+fn correct_labels(
+    model: &HandModel,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    cfg: &TrainConfig,
+) -> anyhow::Result<Vec<GraspLabel>> {
+    let kin = Kinematics::new(model);
+    let geometry = HandGeometry::new(model);
+    let limits = model.dof_limits();
+    let ik = LabelIkConfig::default();
+    let mode = mesh_collision(&cfg.mesh_collision)?;
+    let corrected: Vec<(GraspLabel, LabelIkOutcome)> = labels
+        .par_iter()
+        .map(|l| {
+            let shape = object_spec(&l.object, data, mode, cfg.sim.object_inertia)?.shape();
+            Ok(correct_label(l, &kin, &geometry, &shape, &limits, &ik))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let n = corrected.len() as f64;
+    let before = corrected.iter().map(|c| c.1.residual_before).sum::<f64>() / n;
+    let after = corrected.iter().map(|c| c.1.residual_after).sum::<f64>() / n;
+    eprintln!(
+        "GT+IK: mean largest gap/penetration of the constrained contact links {:.2} mm → {:.2} mm",
+        before * 1e3,
+        after * 1e3
+    );
+    Ok(corrected.into_iter().map(|c| c.0).collect())
 }
 
 /// The JSON report.
@@ -183,13 +285,18 @@ fn report(results: &[GraspTestResult], labels: &Path) -> Report {
 
 fn print_table(r: &Report) {
     println!(
-        "{:>8} {:>7} {:>9} {:>18} {:>14}",
-        "object", "labels", "success", "SimDist mm (std)", "contact ratio"
+        "{:>8} {:>7} {:>9} {:>18} {:>14} {:>11}",
+        "object", "labels", "success", "SimDist mm (std)", "contact ratio", "penetr cm3"
     );
     let row = |name: String, t: &GraspTestTotals| {
         println!(
-            "{name:>8} {:>7} {:>9.3} {:>10.2} ({:>5.2}) {:>14.3}",
-            t.n_labels, t.success, t.sim_dist_mm, t.sim_dist_std_mm, t.contact_ratio
+            "{name:>8} {:>7} {:>9.3} {:>10.2} ({:>5.2}) {:>14.3} {:>11.2}",
+            t.n_labels,
+            t.success,
+            t.sim_dist_mm,
+            t.sim_dist_std_mm,
+            t.contact_ratio,
+            t.interpenetration_cm3
         )
     };
     for (id, t) in &r.per_object {

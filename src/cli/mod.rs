@@ -4,6 +4,7 @@ mod bench;
 mod eval;
 mod hand;
 mod labels;
+mod progress;
 mod synth_labels;
 mod tensorboard;
 mod train_grasp;

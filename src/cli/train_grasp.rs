@@ -19,7 +19,7 @@ use crate::sim::scenarios::Xorshift;
 use crate::sim::world::SimConfig;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -146,19 +146,28 @@ pub fn apply_set(config: &mut serde_json::Value, set: &str) -> anyhow::Result<()
 
 /// Loads the labels of a run (optionally one object).
 pub fn load_labels(path: &Path, object: Option<u32>) -> anyhow::Result<Vec<GraspLabel>> {
+    Ok(load_labels_indexed(path, object)?.1)
+}
+
+/// As [`load_labels`], with each label's index in the file.
+pub fn load_labels_indexed(
+    path: &Path,
+    object: Option<u32>,
+) -> anyhow::Result<(Vec<usize>, Vec<GraspLabel>)> {
     let set = LabelSet::load_with(path, &Catalogue::builtin())?;
-    let labels: Vec<GraspLabel> = set
+    let (index, labels): (Vec<usize>, Vec<GraspLabel>) = set
         .labels
         .into_iter()
-        .filter(|l| object.is_none_or(|o| l.object.id == o))
-        .collect();
+        .enumerate()
+        .filter(|(_, l)| object.is_none_or(|o| l.object.id == o))
+        .unzip();
     anyhow::ensure!(
         !labels.is_empty(),
         "{}: no labels{}",
         path.display(),
         object.map_or(String::new(), |o| format!(" for object {o}"))
     );
-    Ok(labels)
+    Ok((index, labels))
 }
 
 /// Parses the mesh-collision setting.
@@ -306,9 +315,7 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
         cfg.envs_per_label,
         run_dir.display()
     );
-    let tty = std::io::stderr().is_terminal();
-    let started = Instant::now();
-    let first = start;
+    let progress = crate::cli::progress::Progress::new("iter", cfg.iterations, start);
     let label_of = |i: usize| i / cfg.envs_per_label;
     let mut obs = Vec::new();
     while start < cfg.iterations {
@@ -392,6 +399,7 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
                 &Controller::Policy(&policy),
                 cfg.task.trail_steps,
                 label_of,
+                None,
                 false,
             )?
             .0;
@@ -415,11 +423,8 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
             write_json_atomic(&latest, &ck)?;
             write_json_atomic(&run_dir.join("policy.json"), &policy)?;
         }
-        let per_it = started.elapsed().as_secs_f64() / (start - first) as f64;
-        let eta = per_it * (cfg.iterations - start) as f64;
         let line = format!(
-            "iter {start}/{} reward {:.4} contact {:.3} impulse {:.3} std {:.3} lr {:.2e} kl {:.4} {:.0} steps/s{} ETA {:.0}s",
-            cfg.iterations,
+            "reward {:.4} contact {:.3} impulse {:.3} std {:.3} lr {:.2e} kl {:.4} {:.0} steps/s{}",
             m.mean_reward,
             m.contact,
             m.impulse,
@@ -427,17 +432,13 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
             m.learning_rate,
             m.kl,
             m.env_steps_per_s,
-            if m.test_success.is_nan() { String::new() } else { format!(" test success {:.3}", m.test_success) },
-            eta
+            if m.test_success.is_nan() {
+                String::new()
+            } else {
+                format!(" test success {:.3}", m.test_success)
+            },
         );
-        if tty {
-            eprint!("\r\x1b[2K{line}");
-            if start == cfg.iterations {
-                eprintln!();
-            }
-        } else {
-            eprintln!("{line}");
-        }
+        progress.report(start, &line);
     }
     Ok(())
 }

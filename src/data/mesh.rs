@@ -1,4 +1,4 @@
-//! Triangle meshes from Wavefront OBJ files, and the collision shapes built from them.
+//! Triangle meshes from Wavefront OBJ and STL files, and the collision shapes built from them.
 //!
 //! Units as in the file (the YCB meshes are in metres, object frame). Errors name the file and
 //! the line or what was expected.
@@ -122,6 +122,79 @@ impl TriMesh {
             });
         }
         Ok(mesh)
+    }
+
+    /// Reads an STL file, binary or ASCII (`solid … facet … vertex x y z …`); vertices are not
+    /// merged (every triangle has its own three), which is all volume sampling needs.
+    pub fn read_stl(path: &Path) -> Result<Self, MeshError> {
+        let file = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| MeshError {
+            file: file.clone(),
+            message: format!("cannot read mesh: {e}"),
+        })?;
+        Self::parse_stl(&bytes, &file)
+    }
+
+    /// Parses STL bytes; `file` names the source in errors.
+    pub fn parse_stl(bytes: &[u8], file: &str) -> Result<Self, MeshError> {
+        let err = |message: String| MeshError {
+            file: file.to_string(),
+            message,
+        };
+        let binary_len = bytes
+            .get(80..84)
+            .map(|b| 84 + 50 * u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+        let mut vertices = Vec::new();
+        if binary_len == Some(bytes.len()) {
+            for tri in bytes[84..].chunks_exact(50) {
+                for k in 0..3 {
+                    let mut v = [0.0; 3];
+                    for (a, c) in v.iter_mut().enumerate() {
+                        let o = 12 + 12 * k + 4 * a;
+                        *c =
+                            f32::from_le_bytes([tri[o], tri[o + 1], tri[o + 2], tri[o + 3]]) as f64;
+                    }
+                    vertices.push(v);
+                }
+            }
+        } else {
+            let text = std::str::from_utf8(bytes).map_err(|_| {
+                err(format!(
+                    "neither binary STL (expected {} bytes from the triangle count, found {}) nor ASCII text",
+                    binary_len.unwrap_or(84),
+                    bytes.len()
+                ))
+            })?;
+            for (n, raw) in text.lines().enumerate() {
+                let mut it = raw.split_whitespace();
+                if it.next() == Some("vertex") {
+                    let c: Vec<f64> = it.take(3).filter_map(|t| t.parse().ok()).collect();
+                    if c.len() != 3 {
+                        return Err(err(format!(
+                            "line {}: expected `vertex x y z` with three numbers",
+                            n + 1
+                        )));
+                    }
+                    vertices.push([c[0], c[1], c[2]]);
+                }
+            }
+            if vertices.len() % 3 != 0 {
+                return Err(err(format!(
+                    "{} vertices, expected three per facet",
+                    vertices.len()
+                )));
+            }
+        }
+        if vertices.is_empty() {
+            return Err(err("no triangles".into()));
+        }
+        let triangles = (0..vertices.len() as u32 / 3)
+            .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+            .collect();
+        Ok(Self {
+            vertices,
+            triangles,
+        })
     }
 
     /// Size of the axis-aligned bounding box (m).

@@ -24,6 +24,23 @@ pub struct GraspTestResult {
     pub contact_ratio: f64,
     /// Test-window control steps before the object fell (all of them on success).
     pub held_steps: usize,
+    /// Hand volume inside the object at the end of the grasp phase (cm³).
+    pub interpenetration_cm3: f64,
+}
+
+/// Contact ratio: achieved target contacts / target contacts (0 when the label has none).
+/// `target` and `touching` are per contact link.
+pub fn contact_ratio(target: &[bool], touching: &[bool]) -> f64 {
+    let n = target.iter().filter(|&&t| t).count();
+    if n == 0 {
+        return 0.0;
+    }
+    let hit = target
+        .iter()
+        .zip(touching)
+        .filter(|(t, c)| **t && **c)
+        .count();
+    hit as f64 / n as f64
 }
 
 /// Tracks one label through the test window.
@@ -90,6 +107,8 @@ pub struct GraspTestTotals {
     pub sim_dist_std_mm: f64,
     /// Mean contact ratio.
     pub contact_ratio: f64,
+    /// Mean interpenetration at the end of the grasp phase (cm³).
+    pub interpenetration_cm3: f64,
     /// Labels.
     pub n_labels: usize,
 }
@@ -113,6 +132,7 @@ impl GraspTestTotals {
                 / nf)
                 .sqrt(),
             contact_ratio: results.iter().map(|r| r.contact_ratio).sum::<f64>() / nf,
+            interpenetration_cm3: results.iter().map(|r| r.interpenetration_cm3).sum::<f64>() / nf,
             n_labels: n,
         }
     }
@@ -121,6 +141,17 @@ impl GraspTestTotals {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn contact_ratio_counts_only_target_links() {
+        let target = [true, true, false, true];
+        assert_eq!(
+            contact_ratio(&target, &[true, false, true, false]),
+            1.0 / 3.0
+        );
+        assert_eq!(contact_ratio(&target, &[true, true, true, true]), 1.0);
+        assert_eq!(contact_ratio(&[false; 4], &[true; 4]), 0.0);
+    }
 
     #[test]
     fn an_object_falling_at_a_known_step_is_measured_until_then() {

@@ -4,9 +4,11 @@
 use crate::env::grasp_env::Phase;
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::{FallTracker, GraspTestResult};
+use crate::eval::interpenetration::InterpenetrationProbe;
 use crate::eval::recording::EpisodeRecord;
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::sim::world::SimError;
+use rayon::prelude::*;
 
 /// Control steps the GT+PD baseline holds the label pose with the table up before the test
 /// (lets the PD settle the label's penetrations, as the probe in `docs/sim-design.md`).
@@ -45,12 +47,15 @@ fn record_step(venv: &VecEnv, records: &mut [EpisodeRecord]) {
 }
 
 /// Grasp phase, then `test_steps` in test mode; one result per environment, `label_of(env)`
-/// naming its label index. With `record`, every control step of every episode is recorded.
+/// naming its label index. With `probe`, the interpenetration at the end of the grasp phase is
+/// measured (else it is reported as NaN). With `record`, every control step of every episode is
+/// recorded.
 pub fn grasp_stability(
     venv: &mut VecEnv,
     controller: &Controller,
     test_steps: usize,
     label_of: impl Fn(usize) -> usize,
+    probe: Option<&InterpenetrationProbe>,
     record: bool,
 ) -> Result<(Vec<GraspTestResult>, Vec<EpisodeRecord>), SimError> {
     let n = venv.len();
@@ -99,13 +104,21 @@ pub fn grasp_stability(
         .envs()
         .iter()
         .map(|e| {
-            let target: f64 = e.goal().contacts.iter().sum();
-            let achieved: f64 = e.state().achieved_contacts(e.goal()).iter().sum();
-            if target > 0.0 {
-                achieved / target
-            } else {
-                0.0
-            }
+            let touching: Vec<bool> = e.state().touching.iter().map(|&t| t > 0.5).collect();
+            crate::eval::grasp_test::contact_ratio(&e.label().target_contacts, &touching)
+        })
+        .collect();
+    let interpenetration: Vec<f64> = venv
+        .envs()
+        .par_iter()
+        .map(|e| {
+            probe.map_or(f64::NAN, |p| {
+                p.measure_cm3(
+                    e.label().object.id,
+                    &e.world().link_poses(),
+                    e.state().object_pose,
+                )
+            })
         })
         .collect();
     venv.enter_test_mode()?;
@@ -136,6 +149,7 @@ pub fn grasp_stability(
             sim_dist_mm: t.sim_dist_mm(),
             contact_ratio: contact_ratio[i],
             held_steps: t.held_steps(),
+            interpenetration_cm3: interpenetration[i],
         })
         .collect();
     Ok((results, records))

@@ -4,7 +4,7 @@
 use crate::sim::convert::pose_from_iso;
 use crate::sim::hand_model::{HandModel, Shape};
 use crate::sim::rotation::isometry_from_xyz_rpy;
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rapier3d::parry::query;
 use rapier3d::prelude::SharedShape;
 
@@ -36,6 +36,17 @@ pub fn link_shape(shape: &Shape) -> Option<(SharedShape, Isometry3<f64>)> {
         Shape::Sphere { radius } => (SharedShape::ball(*radius as f32), id),
         Shape::Mesh { .. } => return None,
     })
+}
+
+/// The closest points between a link and another shape (world frame, m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Witness {
+    /// The point on the link.
+    pub on_link: Point3<f64>,
+    /// The point on the other shape.
+    pub on_other: Point3<f64>,
+    /// Signed distance (m; negative when penetrating).
+    pub distance: f64,
 }
 
 /// Every collision shape of a hand with its link and its frame in the link frame.
@@ -108,6 +119,51 @@ impl HandGeometry {
         self.contact_links
             .iter()
             .map(|&cl| self.distance_to(link_poses, |l| l == cl, other, other_pose))
+            .collect()
+    }
+
+    /// Model link index of every contact link (description order).
+    pub fn contact_link_indices(&self) -> &[usize] {
+        &self.contact_links
+    }
+
+    /// Per contact link: the closest pair of points to `other` (world frame: on the link, on
+    /// `other`) and their signed distance (m, negative when penetrating), when within `margin`
+    /// (m) of it; `None` for links farther away or without a shape.
+    pub fn contact_link_witnesses(
+        &self,
+        link_poses: &[Isometry3<f64>],
+        other: &SharedShape,
+        other_pose: &Isometry3<f64>,
+        margin: f64,
+    ) -> Vec<Option<Witness>> {
+        let op = pose_from_iso(other_pose);
+        self.contact_links
+            .iter()
+            .map(|&cl| {
+                let mut best: Option<Witness> = None;
+                for (li, frame, shape) in &self.shapes {
+                    if *li != cl {
+                        continue;
+                    }
+                    let p = pose_from_iso(&(link_poses[*li] * frame));
+                    if let Ok(Some(c)) =
+                        query::contact(&p, shape.as_ref(), &op, other.as_ref(), margin as f32)
+                    {
+                        let d = c.dist as f64;
+                        if best.is_none_or(|b| d < b.distance) {
+                            let a = c.point1;
+                            let b = c.point2;
+                            best = Some(Witness {
+                                on_link: Point3::new(a.x as f64, a.y as f64, a.z as f64),
+                                on_other: Point3::new(b.x as f64, b.y as f64, b.z as f64),
+                                distance: d,
+                            });
+                        }
+                    }
+                }
+                best
+            })
             .collect()
     }
 }
