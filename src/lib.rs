@@ -2,7 +2,8 @@
 //! on a rapier3d simulation of the MANO hand.
 //!
 //! Layout: [`sim`] physics only; [`data`] labels, objects and meshes; [`env`] the D-Grasp task;
-//! [`rl`] PPO (task-agnostic); [`eval`] metrics; [`cli`] the subcommands.
+//! [`rl`] PPO (task-agnostic); [`eval`] metrics and baselines; [`view`] headless pictures and
+//! glTF of episodes and runs; [`cli`] the subcommands.
 
 pub mod cli;
 pub mod data;
@@ -10,3 +11,4 @@ pub mod env;
 pub mod eval;
 pub mod rl;
 pub mod sim;
+pub mod view;

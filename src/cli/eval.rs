@@ -37,6 +37,9 @@ pub struct EvalArgs {
     /// Evaluate the labels of this object id only.
     #[arg(long)]
     object: Option<u32>,
+    /// Evaluate this label only (its index in the file).
+    #[arg(long)]
+    label: Option<usize>,
     /// Write the results as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -60,6 +63,44 @@ pub struct EvalArgs {
     /// For `gt-pd`/`gt-ik`: override a setting of the default config, e.g. `--set sim.dt=0.00222`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+}
+
+/// Arguments of `dgrasp rollout`: one label, one policy, recorded.
+#[derive(clap::Args, Debug)]
+pub struct RolloutArgs {
+    /// The policy (as for `eval`; default: the built-in demo policy).
+    #[arg(long, default_value = "assets/pretrained/demo")]
+    policy: PathBuf,
+    /// Label file (default: the built-in demo set).
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Label index in the file.
+    #[arg(long, default_value_t = 0)]
+    label: usize,
+    /// Directory for the recorded episode (npz, plus GraspXL's layout).
+    #[arg(long)]
+    record: PathBuf,
+    /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
+    #[arg(long)]
+    data: Option<PathBuf>,
+}
+
+/// Runs `dgrasp rollout`: the stability-test episode of one label, recorded.
+pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
+    run(EvalArgs {
+        policy: a.policy,
+        labels: a.labels,
+        data: a.data,
+        object: None,
+        label: Some(a.label),
+        json: None,
+        threads: Some(1),
+        record: Some(a.record),
+        hand_meshes: None,
+        penetration_resolution_mm: 1.0,
+        batch: 1,
+        sets: Vec::new(),
+    })
 }
 
 /// The policy and the settings it was trained with.
@@ -105,7 +146,20 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         (Some(p), c)
     };
     let labels_path = a.labels.unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
-    let (file_index, mut labels) = load_labels_indexed(&labels_path, a.object)?;
+    let (mut file_index, mut labels) = load_labels_indexed(&labels_path, a.object)?;
+    if let Some(want) = a.label {
+        let k = file_index.iter().position(|&i| i == want).ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: no label {want}{} (the file has labels 0..{})",
+                labels_path.display(),
+                a.object
+                    .map_or(String::new(), |o| format!(" of object {o}")),
+                file_index.last().map_or(0, |l| l + 1)
+            )
+        })?;
+        file_index = vec![file_index[k]];
+        labels = vec![labels.swap_remove(k)];
+    }
     let data = a.data.or_else(crate::data::default_data_dir);
     let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();

@@ -8,6 +8,7 @@ mod progress;
 mod synth_labels;
 mod tensorboard;
 mod train_grasp;
+mod view;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -28,6 +29,14 @@ enum Command {
     TrainMotion(NotBuiltArgs),
     /// Evaluate a trained policy with the grasp stability test (success, SimDist, contact ratio).
     Eval(eval::EvalArgs),
+    /// Run and record one label's stability-test episode (default: the demo policy and labels).
+    Rollout(eval::RolloutArgs),
+    /// Render a recorded episode to PNG frames and a contact sheet (software, headless).
+    Render(view::RenderArgs),
+    /// Export a recorded episode as an animated glTF 2.0 binary (.glb).
+    ExportGltf(view::ExportGltfArgs),
+    /// Plot a training run's curves (metrics.csv) to a PNG.
+    Plot(view::PlotArgs),
     /// Hand descriptions: import a URDF, show a description.
     #[command(subcommand)]
     Hand(hand::HandCommand),
@@ -55,6 +64,10 @@ pub fn main() -> ExitCode {
         Command::TrainGrasp(a) => train_grasp::run(a),
         Command::TrainMotion(_) => not_built("train-motion"),
         Command::Eval(a) => eval::run(a),
+        Command::Rollout(a) => eval::rollout(a),
+        Command::Render(a) => view::render(a),
+        Command::ExportGltf(a) => view::export_gltf(a),
+        Command::Plot(a) => view::plot(a),
         Command::Hand(c) => hand::run(c),
         Command::Labels(c) => labels::run(c),
         Command::SynthLabels(a) => synth_labels::run(a),

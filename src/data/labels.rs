@@ -2,7 +2,7 @@
 //! its original joblib pickles (format and schema chosen by content).
 
 use crate::data::arrays::{ArrayError, ArrayFile};
-use crate::data::objects::{Catalogue, CollisionKind};
+use crate::data::objects::{Catalogue, CollisionKind, ObjectInfo};
 use std::path::Path;
 
 /// Number of hand coordinates in a label.
@@ -45,6 +45,20 @@ pub struct LabelObject {
     pub dims: [f64; 3],
     /// An explicit mesh file (user objects); `None`: `<data>/ycb/<name>/…` by kind.
     pub mesh: Option<std::path::PathBuf>,
+}
+
+impl LabelObject {
+    /// The object as the catalogue describes it (its mass, kind and dims).
+    pub fn from_info(info: &ObjectInfo) -> Self {
+        Self {
+            id: info.id,
+            name: info.name.clone(),
+            mass: info.mass,
+            collision: info.collision,
+            dims: info.dims,
+            mesh: info.mesh.clone(),
+        }
+    }
 }
 
 /// Which file schema a label came from.

@@ -27,6 +27,9 @@ pub struct EpisodeRecord {
     pub impulses: Vec<Vec<f64>>,
     /// Per step: 0 grasp phase, 1 test/motion phase.
     pub phase: Vec<f64>,
+    /// The label's 21 target keypoints in the object frame (63, m): world targets are the
+    /// object pose applied to them.
+    pub target_keypoints_object: Vec<f64>,
 }
 
 fn array(rows: &[Vec<f64>], width: usize) -> Array {
@@ -72,6 +75,13 @@ impl EpisodeRecord {
                 },
             ),
             (
+                "target_keypoints_object",
+                Array {
+                    shape: vec![21, 3],
+                    data: self.target_keypoints_object.clone(),
+                },
+            ),
+            (
                 "label",
                 Array {
                     shape: vec![2],
@@ -110,6 +120,7 @@ impl EpisodeRecord {
             contacts: rows("contacts", 16)?,
             impulses: rows("impulses", 16)?,
             phase: f.get("phase")?.data.clone(),
+            target_keypoints_object: f.get_shaped("target_keypoints_object", 21, 3)?.data.clone(),
         })
     }
 
@@ -214,6 +225,7 @@ mod tests {
             label: 3,
             object: 101,
             base_pose: [0.4, 0.1, 0.7, 1.0, 0.0, 0.0, 0.0],
+            target_keypoints_object: (0..63).map(|i| i as f64 * 2e-3).collect(),
             ..Default::default()
         };
         for s in 0..5 {

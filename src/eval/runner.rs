@@ -81,6 +81,13 @@ pub fn grasp_stability(
                     label: label_of(i),
                     object: e.label().object.id,
                     base_pose: [t.x, t.y, t.z, q[0], q[1], q[2], q[3]],
+                    target_keypoints_object: e
+                        .label()
+                        .keypoints_object
+                        .iter()
+                        .flatten()
+                        .copied()
+                        .collect(),
                     ..Default::default()
                 }
             })

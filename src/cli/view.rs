@@ -1,0 +1,240 @@
+//! `dgrasp render`, `dgrasp export-gltf` and `dgrasp plot`: pictures of recorded episodes and of
+//! training runs, without a display.
+
+use crate::data::objects::Catalogue;
+use crate::eval::recording::EpisodeRecord;
+use crate::sim::hand_model::HandModel;
+use crate::view::plot::{chart_grid, Series};
+use crate::view::raster::Camera;
+use crate::view::render::{contact_sheet, key_frames, render_frame};
+use crate::view::scene::EpisodeScene;
+use std::path::{Path, PathBuf};
+
+/// Where an episode comes from: a recorded `episode_NNNN.npz`, or a record directory (its
+/// first episode, or `--label`'s).
+#[derive(clap::Args, Debug)]
+pub struct EpisodeSource {
+    /// An episode file or a directory written by `eval --record` / `rollout --record`.
+    input: PathBuf,
+    /// In a directory: the episode of this label index (default: the first one).
+    #[arg(long)]
+    label: Option<usize>,
+    /// Reference data directory (object meshes; default DGRASP_DATA or ../shared/data).
+    #[arg(long)]
+    data: Option<PathBuf>,
+}
+
+impl EpisodeSource {
+    fn load(&self) -> anyhow::Result<(PathBuf, EpisodeScene)> {
+        let file = if self.input.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(&self.input)
+                .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", self.input.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                    n.starts_with("episode_") && n.ends_with(".npz") && !n.contains(".graspxl")
+                })
+                .collect();
+            files.sort();
+            match self.label {
+                Some(l) => self.input.join(format!("episode_{l:04}.npz")),
+                None => files.into_iter().next().ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "{}: no episode_NNNN.npz in it (record one with `dgrasp rollout --record DIR`)",
+                        self.input.display()
+                    )
+                })?,
+            }
+        } else {
+            self.input.clone()
+        };
+        let record = EpisodeRecord::read(&file)?;
+        let data = self.data.clone().or_else(crate::data::default_data_dir);
+        let scene = EpisodeScene::build(
+            &record,
+            &HandModel::builtin_mano(),
+            &Catalogue::builtin(),
+            data.as_deref(),
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+        Ok((file, scene))
+    }
+}
+
+/// Arguments of `dgrasp render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    source: EpisodeSource,
+    /// Output directory for the PNG frames and the contact sheet.
+    #[arg(long)]
+    out: PathBuf,
+    /// Render every N-th frame as its own PNG (0: only the contact sheet).
+    #[arg(long, default_value_t = 15)]
+    every: usize,
+    /// Frames on the contact sheet.
+    #[arg(long, default_value_t = 6)]
+    sheet_frames: usize,
+    /// Frame width and height (pixels).
+    #[arg(long, default_value_t = 480)]
+    width: usize,
+    /// Frame height (pixels).
+    #[arg(long, default_value_t = 360)]
+    height: usize,
+    /// Camera distance from the object's mean position (m).
+    #[arg(long, default_value_t = 0.55)]
+    distance: f64,
+    /// Camera azimuth about world z, from +x (degrees).
+    #[arg(long, default_value_t = -60.0)]
+    azimuth_deg: f64,
+    /// Camera elevation above the horizontal (degrees).
+    #[arg(long, default_value_t = 30.0)]
+    elevation_deg: f64,
+}
+
+/// Runs `dgrasp render`.
+pub fn render(a: RenderArgs) -> anyhow::Result<()> {
+    let (file, scene) = a.source.load()?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", a.out.display()))?;
+    let camera = Camera::orbit(
+        scene.focus(),
+        a.distance,
+        a.azimuth_deg.to_radians(),
+        a.elevation_deg.to_radians(),
+    );
+    let mut written = 0;
+    if a.every > 0 {
+        for f in (0..scene.frames).step_by(a.every) {
+            render_frame(&scene, f, &camera, a.width, a.height)
+                .write_png(&a.out.join(format!("frame_{f:04}.png")))?;
+            written += 1;
+        }
+    }
+    let frames = key_frames(scene.frames, a.sheet_frames);
+    let sheet = contact_sheet(&scene, &frames, &camera, a.width / 2, a.height / 2, 3);
+    let sheet_path = a.out.join("contact_sheet.png");
+    sheet.write_png(&sheet_path)?;
+    eprintln!(
+        "rendered {} ({} frames): {written} frame PNGs and {} in {}",
+        file.display(),
+        scene.frames,
+        sheet_path.display(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Arguments of `dgrasp export-gltf`.
+#[derive(clap::Args, Debug)]
+pub struct ExportGltfArgs {
+    #[command(flatten)]
+    source: EpisodeSource,
+    /// Output `.glb` file.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `dgrasp export-gltf`.
+pub fn export_gltf(a: ExportGltfArgs) -> anyhow::Result<()> {
+    let (file, scene) = a.source.load()?;
+    let glb = crate::view::gltf::episode_glb(&scene);
+    let tmp = a.out.with_extension("glb.tmp");
+    std::fs::write(&tmp, &glb)
+        .and_then(|()| std::fs::rename(&tmp, &a.out))
+        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", a.out.display()))?;
+    eprintln!(
+        "wrote {} ({} parts, {} frames, {} bytes) from {}",
+        a.out.display(),
+        scene.parts.len(),
+        scene.frames,
+        glb.len(),
+        file.display()
+    );
+    Ok(())
+}
+
+/// Arguments of `dgrasp plot`.
+#[derive(clap::Args, Debug)]
+pub struct PlotArgs {
+    /// A run directory of `train-grasp` (reads its `metrics.csv`).
+    run_dir: PathBuf,
+    /// Output PNG (default: RUN_DIR/curves.png).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// The columns plotted, in order, with their titles.
+const PLOTTED: &[(&str, &str)] = &[
+    ("mean_reward", "reward per step"),
+    ("position", "position term"),
+    ("pose", "pose term"),
+    ("contact", "contact term"),
+    ("impulse", "impulse term"),
+    ("object_velocity", "object velocity term"),
+    ("wrist_linear_velocity", "wrist lin vel term"),
+    ("wrist_angular_velocity", "wrist ang vel term"),
+    ("contact_ratio_end_of_grasp", "contact ratio step 60"),
+    ("test_success", "test success"),
+    ("learning_rate", "learning rate"),
+    ("mean_std", "action std"),
+];
+
+/// Reads `metrics.csv` into named columns.
+pub fn read_metrics(path: &Path) -> anyhow::Result<Vec<(String, Vec<f64>)>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .ok_or_else(|| anyhow::anyhow!("{}: empty, expected a header line", path.display()))?
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
+    for (n, l) in lines.enumerate() {
+        let vals: Vec<&str> = l.split(',').collect();
+        anyhow::ensure!(
+            vals.len() == header.len(),
+            "{}: line {}: {} fields, expected {}",
+            path.display(),
+            n + 2,
+            vals.len(),
+            header.len()
+        );
+        for (c, v) in cols.iter_mut().zip(vals) {
+            c.push(v.parse().unwrap_or(f64::NAN));
+        }
+    }
+    Ok(header.into_iter().zip(cols).collect())
+}
+
+/// Runs `dgrasp plot`.
+pub fn plot(a: PlotArgs) -> anyhow::Result<()> {
+    let cols = read_metrics(&a.run_dir.join("metrics.csv"))?;
+    let col = |name: &str| cols.iter().find(|c| c.0 == name).map(|c| &c.1);
+    let it = col("iteration").ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: no `iteration` column",
+            a.run_dir.join("metrics.csv").display()
+        )
+    })?;
+    let series: Vec<Series> = PLOTTED
+        .iter()
+        .filter_map(|(name, title)| {
+            col(name).map(|v| Series {
+                title: title.to_string(),
+                points: it.iter().copied().zip(v.iter().copied()).collect(),
+            })
+        })
+        .collect();
+    let out = a.out.unwrap_or_else(|| a.run_dir.join("curves.png"));
+    chart_grid(&series, 3, 360, 220).write_png(&out)?;
+    eprintln!(
+        "wrote {} ({} charts, {} iterations)",
+        out.display(),
+        series.len(),
+        it.len()
+    );
+    Ok(())
+}

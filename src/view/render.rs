@@ -1,0 +1,82 @@
+//! Rendering an episode scene to pictures: single frames and a contact sheet of key frames.
+
+use crate::view::font::draw_text;
+use crate::view::png::Image;
+use crate::view::raster::{Camera, Canvas};
+use crate::view::scene::{EpisodeScene, CONTROL_DT};
+
+/// Background colour of rendered frames.
+pub const BACKGROUND: [u8; 3] = [236, 240, 244];
+
+/// Frame `f` of `scene` seen through `camera`, `width` × `height` pixels, with a caption (step,
+/// time, phase).
+pub fn render_frame(
+    scene: &EpisodeScene,
+    f: usize,
+    camera: &Camera,
+    width: usize,
+    height: usize,
+) -> Image {
+    let mut c = Canvas::new(width, height, BACKGROUND, camera);
+    for (i, part) in scene.parts.iter().enumerate() {
+        let pose = part.pose(f);
+        let color = scene.color(i, f);
+        for t in part.mesh.positions.chunks(3) {
+            let p = |k: usize| {
+                pose * nalgebra::Point3::new(t[k][0] as f64, t[k][1] as f64, t[k][2] as f64)
+            };
+            c.triangle(p(0), p(1), p(2), color);
+        }
+    }
+    let phase = if scene.phase.get(f).is_some_and(|&p| p > 0.5) {
+        "test"
+    } else {
+        "grasp"
+    };
+    let caption = format!("step {f} t {:.2}s {phase}", f as f64 * CONTROL_DT);
+    let scale = (width / 200).max(1);
+    draw_text(&mut c.image, 4, 4, &caption, scale, [20, 20, 20]);
+    c.image
+}
+
+/// `count` frames evenly spaced from the first to the last, as indices.
+pub fn key_frames(frames: usize, count: usize) -> Vec<usize> {
+    if frames == 0 || count == 0 {
+        return Vec::new();
+    }
+    if count == 1 || frames == 1 {
+        return vec![frames - 1];
+    }
+    (0..count).map(|k| k * (frames - 1) / (count - 1)).collect()
+}
+
+/// The key frames of `scene` tiled `columns` wide, each `tile_w` × `tile_h`.
+pub fn contact_sheet(
+    scene: &EpisodeScene,
+    frames: &[usize],
+    camera: &Camera,
+    tile_w: usize,
+    tile_h: usize,
+    columns: usize,
+) -> Image {
+    let columns = columns.max(1);
+    let rows = frames.len().div_ceil(columns);
+    let mut sheet = Image::new(columns * tile_w, rows.max(1) * tile_h, [255; 3]);
+    for (k, &f) in frames.iter().enumerate() {
+        let tile = render_frame(scene, f, camera, tile_w, tile_h);
+        sheet.blit(&tile, (k % columns) * tile_w, (k / columns) * tile_h);
+    }
+    sheet
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_frames_span_the_episode() {
+        assert_eq!(key_frames(195, 4), vec![0, 64, 129, 194]);
+        assert_eq!(key_frames(1, 6), vec![0]);
+        assert!(key_frames(0, 3).is_empty());
+    }
+}
