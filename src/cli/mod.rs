@@ -3,6 +3,7 @@
 mod bench;
 mod eval;
 mod hand;
+mod import_policy;
 mod labels;
 mod progress;
 mod synth_labels;
@@ -37,6 +38,8 @@ enum Command {
     ExportGltf(view::ExportGltfArgs),
     /// Plot a training run's curves (metrics.csv) to a PNG.
     Plot(view::PlotArgs),
+    /// Import a released raisimGymTorch policy (`full_N.pt`) as a policy directory.
+    ImportPolicy(import_policy::ImportPolicyArgs),
     /// Hand descriptions: import a URDF, show a description.
     #[command(subcommand)]
     Hand(hand::HandCommand),
@@ -68,6 +71,7 @@ pub fn main() -> ExitCode {
         Command::Render(a) => view::render(a),
         Command::ExportGltf(a) => view::export_gltf(a),
         Command::Plot(a) => view::plot(a),
+        Command::ImportPolicy(a) => import_policy::run(a),
         Command::Hand(c) => hand::run(c),
         Command::Labels(c) => labels::run(c),
         Command::SynthLabels(a) => synth_labels::run(a),

@@ -6,6 +6,11 @@
 //! else. It never imports or calls anything: the four known globals are recognised by name and
 //! interpreted here; any other global, opcode or shape is refused with an error naming the byte
 //! offset and the opcode.
+//!
+//! [`parse_torch`] additionally accepts the subset of PyTorch's `torch.save` pickles (the
+//! `data.pkl` inside the zip): `collections.OrderedDict`, `torch._utils._rebuild_tensor_v2`,
+//! `torch.{Float,Double}Storage` and persistent storage ids; tensors come back as
+//! [`TorchTensor`] descriptions whose bytes the caller reads from the zip.
 
 use crate::data::arrays::Array;
 
@@ -64,6 +69,7 @@ fn opcode_name(b: u8) -> &'static str {
         b'C' => "SHORT_BINBYTES",
         b'B' => "BINBYTES",
         b'.' => "STOP",
+        b'Q' => "BINPERSID",
         _ => "unknown or unsupported opcode",
     }
 }
@@ -79,6 +85,28 @@ pub enum Global {
     NumpyNdarray,
     /// `joblib.numpy_pickle NumpyArrayWrapper`.
     ArrayWrapper,
+    /// `collections OrderedDict` (torch only): builds an empty dict.
+    OrderedDict,
+    /// `torch._utils _rebuild_tensor_v2` (torch only).
+    TorchRebuildTensor,
+    /// `torch FloatStorage` / `torch DoubleStorage` (torch only), with its element type.
+    TorchStorage(Dtype),
+}
+
+/// A tensor of a torch pickle: which storage (`data/<key>` in the zip), its element type, and
+/// the view into it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TorchTensor {
+    /// Storage key (file `data/<key>` in the checkpoint zip).
+    pub key: String,
+    /// Element type.
+    pub dtype: Dtype,
+    /// Offset into the storage (elements).
+    pub offset: usize,
+    /// Shape.
+    pub shape: Vec<usize>,
+    /// Strides (elements).
+    pub stride: Vec<usize>,
 }
 
 /// A numpy dtype: kind (`f`, `i`, `u`, `b`), item size in bytes, byte order.
@@ -121,6 +149,10 @@ pub enum Value {
     Dtype(Dtype),
     /// A joblib array wrapper before its state is applied.
     ArrayWrapper,
+    /// A torch storage reference (persistent id): key, element type, element count.
+    TorchStorage(String, Dtype, usize),
+    /// A torch tensor.
+    Tensor(TorchTensor),
 }
 
 enum Item {
@@ -135,10 +167,20 @@ struct Reader<'a> {
     op: u8,
     stack: Vec<Item>,
     memo: std::collections::HashMap<u32, Value>,
+    torch: bool,
 }
 
 /// Parses a joblib pickle and returns its top-level value.
 pub fn parse_joblib(bytes: &[u8]) -> Result<Value, PickleError> {
+    parse(bytes, false)
+}
+
+/// Parses the `data.pkl` of a `torch.save` zip (the joblib subset plus torch's tensors).
+pub fn parse_torch(bytes: &[u8]) -> Result<Value, PickleError> {
+    parse(bytes, true)
+}
+
+fn parse(bytes: &[u8], torch: bool) -> Result<Value, PickleError> {
     let mut r = Reader {
         bytes,
         pos: 0,
@@ -146,6 +188,7 @@ pub fn parse_joblib(bytes: &[u8]) -> Result<Value, PickleError> {
         op: 0,
         stack: Vec::new(),
         memo: Default::default(),
+        torch,
     };
     r.run()
 }
@@ -341,6 +384,20 @@ impl Reader<'_> {
                         ("numpy", "dtype") => Global::NumpyDtype,
                         ("numpy", "ndarray") => Global::NumpyNdarray,
                         ("joblib.numpy_pickle", "NumpyArrayWrapper") => Global::ArrayWrapper,
+                        ("collections", "OrderedDict") if self.torch => Global::OrderedDict,
+                        ("torch._utils", "_rebuild_tensor_v2") if self.torch => {
+                            Global::TorchRebuildTensor
+                        }
+                        ("torch", "FloatStorage") if self.torch => Global::TorchStorage(Dtype {
+                            kind: b'f',
+                            size: 4,
+                            little_endian: true,
+                        }),
+                        ("torch", "DoubleStorage") if self.torch => Global::TorchStorage(Dtype {
+                            kind: b'f',
+                            size: 8,
+                            little_endian: true,
+                        }),
                         _ => {
                             return self.fail(format!(
                                 "global '{module}.{name}' is not allowed: expected numpy \
@@ -380,6 +437,11 @@ impl Reader<'_> {
                 0x88 => self.push(Value::Bool(true)),
                 0x89 => self.push(Value::Bool(false)),
                 b'N' => self.push(Value::None),
+                b'Q' if self.torch => {
+                    let pid = self.pop()?;
+                    let v = self.persistent_storage(pid)?;
+                    self.push(v);
+                }
                 b'R' => {
                     let args = self.pop()?;
                     let callable = self.pop()?;
@@ -462,11 +524,70 @@ impl Reader<'_> {
         Ok(())
     }
 
+    /// A torch persistent id: `('storage', StorageType, key, location, numel)`.
+    fn persistent_storage(&self, pid: Value) -> Result<Value, PickleError> {
+        match pid {
+            Value::Tuple(t) => match t.as_slice() {
+                [Value::Str(tag), Value::Global(Global::TorchStorage(dt)), Value::Str(key), Value::Str(_), Value::Int(n)]
+                    if tag == "storage" && *n >= 0 =>
+                {
+                    Ok(Value::TorchStorage(key.clone(), *dt, *n as usize))
+                }
+                _ => self.fail(
+                    "persistent id: expected ('storage', torch storage type, key, location, numel)",
+                ),
+            },
+            _ => self.fail("persistent id is not a tuple"),
+        }
+    }
+
     fn reduce(&mut self, callable: Value, args: Value) -> Result<Value, PickleError> {
         let Value::Tuple(args) = args else {
             return self.fail("REDUCE arguments are not a tuple");
         };
+        let dims = |v: &Value| -> Option<Vec<usize>> {
+            match v {
+                Value::Tuple(t) => t
+                    .iter()
+                    .map(|x| match x {
+                        Value::Int(i) if *i >= 0 => Some(*i as usize),
+                        _ => None,
+                    })
+                    .collect(),
+                _ => None,
+            }
+        };
         match (callable, args.as_slice()) {
+            (Value::Global(Global::OrderedDict), []) => Ok(Value::Dict(Vec::new())),
+            (
+                Value::Global(Global::TorchRebuildTensor),
+                [Value::TorchStorage(key, dtype, numel), Value::Int(offset), shape, stride, Value::Bool(_), _],
+            ) => {
+                let (Some(shape), Some(stride)) = (dims(shape), dims(stride)) else {
+                    return self.fail("tensor shape and stride must be tuples of sizes");
+                };
+                if shape.len() != stride.len() || *offset < 0 {
+                    return self.fail("tensor shape, stride and offset do not agree");
+                }
+                let last = *offset as usize
+                    + shape
+                        .iter()
+                        .zip(&stride)
+                        .map(|(n, s)| n.saturating_sub(1) * s)
+                        .sum::<usize>();
+                if shape.iter().all(|&n| n > 0) && last >= *numel {
+                    return self.fail(format!(
+                        "tensor view reaches element {last} of a storage of {numel}"
+                    ));
+                }
+                Ok(Value::Tensor(TorchTensor {
+                    key: key.clone(),
+                    dtype: *dtype,
+                    offset: *offset as usize,
+                    shape,
+                    stride,
+                }))
+            }
             (
                 Value::Global(Global::NumpyDtype),
                 [Value::Str(descr), Value::Bool(_), Value::Bool(_)],
@@ -531,6 +652,10 @@ impl Reader<'_> {
                 Value::Dtype(dt)
             }
             Value::ArrayWrapper => Value::Array(self.read_wrapped_array(state)?),
+            // A torch state dict's attributes (its `_metadata`): dropped, the items stay.
+            Value::Dict(items) if self.torch && matches!(state, Value::Dict(_)) => {
+                Value::Dict(items)
+            }
             other => {
                 return self.fail(format!(
                     "BUILD on {other:?}: only dtypes and array wrappers"

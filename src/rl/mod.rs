@@ -6,3 +6,4 @@ pub mod normalizer;
 pub mod policy;
 pub mod ppo;
 pub mod random;
+pub mod torch_import;

@@ -1,0 +1,37 @@
+//! `dgrasp import-policy`: a released raisimGymTorch policy (`full_<iteration>.pt`) as a policy
+//! directory (`policy.json` + `config.json`) that `dgrasp eval --policy DIR` runs.
+
+use crate::cli::train_grasp::TrainConfig;
+use crate::env::features::FEATURE_DIM;
+use crate::rl::checkpoint::write_json_atomic;
+use crate::rl::torch_import::import_raisim_gym_policy;
+use std::path::PathBuf;
+
+/// Arguments of `dgrasp import-policy`.
+#[derive(clap::Args, Debug)]
+pub struct ImportPolicyArgs {
+    /// The checkpoint (`torch.save` zip with actor, distribution and critic state dicts).
+    checkpoint: PathBuf,
+    /// Output policy directory.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `dgrasp import-policy`: the networks and std are taken as they are; the task settings
+/// written beside them are this project's defaults (the reference's configuration).
+pub fn run(a: ImportPolicyArgs) -> anyhow::Result<()> {
+    let policy = import_raisim_gym_policy(&a.checkpoint, FEATURE_DIM, 51)?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", a.out.display()))?;
+    write_json_atomic(&a.out.join("policy.json"), &policy)?;
+    write_json_atomic(&a.out.join("config.json"), &TrainConfig::default())?;
+    let std = &policy.params[policy.layout.std_offset..];
+    eprintln!(
+        "imported {} ({} parameters, mean action std {:.3}) into {}",
+        a.checkpoint.display(),
+        policy.params.len(),
+        std.iter().sum::<f32>() / std.len() as f32,
+        a.out.display()
+    );
+    Ok(())
+}
