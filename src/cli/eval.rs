@@ -7,15 +7,18 @@ use crate::cli::progress::Progress;
 use crate::cli::train_grasp::{load_labels_indexed, mesh_collision, TrainConfig, DEMO_LABELS};
 use crate::data::labels::GraspLabel;
 use crate::data::mesh::object_spec;
+use crate::data::motion_targets::{load_motion_targets, MotionTarget};
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
 use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
 use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
+use crate::eval::motion::{motion_episodes, MotionResult, MotionTotals};
 use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
 use crate::rl::checkpoint::{read_json, PolicySnapshot};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
+use nalgebra::{Isometry3, Translation3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -49,6 +52,25 @@ pub struct EvalArgs {
     /// Record every episode (npz per label, plus GraspXL's layout) into this directory.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// What to evaluate: `grasp` (the stability test) or `motion` (grasp, then ψ moves the
+    /// object to `--targets`; reports success, MPE and geodesic error).
+    #[arg(long, value_enum, default_value_t = Task::Grasp)]
+    task: Task,
+    /// Motion targets: `easy`, `hard` (the reference's `motion_eval_dict_*` in the data
+    /// directory) or an npz file with `target_pos` and `ang_noise`.
+    #[arg(long, default_value = "easy")]
+    targets: String,
+    /// Motion targets per label: label k of the evaluated list gets targets k·N … k·N+N−1
+    /// (modulo the number of targets).
+    #[arg(long, default_value_t = 1)]
+    targets_per_label: usize,
+    /// Control steps of the motion phase (the reference's full task is 300 steps: 60 + 240).
+    #[arg(long, default_value_t = 240)]
+    motion_steps: usize,
+    /// Motion: freeze the fingers by PD at their pose at the end of the grasp phase ("static
+    /// grasp" row of table 3) instead of letting the policy act.
+    #[arg(long)]
+    static_grasp: bool,
     /// Measure interpenetration with the visual meshes of this URDF (e.g.
     /// `../shared/data/mano/mano_mean.urdf`, the MANO link STLs); default: the built-in hand's
     /// collision shapes.
@@ -63,6 +85,15 @@ pub struct EvalArgs {
     /// For `gt-pd`/`gt-ik`: override a setting of the default config, e.g. `--set sim.dt=0.00222`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+}
+
+/// The evaluation task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Task {
+    /// The grasp stability test (table removal).
+    Grasp,
+    /// Grasp, then motion synthesis toward a target object pose.
+    Motion,
 }
 
 /// Arguments of `dgrasp rollout`: one label, one policy, recorded.
@@ -96,6 +127,11 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
         json: None,
         threads: Some(1),
         record: Some(a.record),
+        task: Task::Grasp,
+        targets: "easy".into(),
+        targets_per_label: 1,
+        motion_steps: 240,
+        static_grasp: false,
         hand_meshes: None,
         penetration_resolution_mm: 1.0,
         batch: 1,
@@ -145,7 +181,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let (p, c) = load_policy(&a.policy)?;
         (Some(p), c)
     };
-    let labels_path = a.labels.unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
+    let labels_path = a
+        .labels
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
     let (mut file_index, mut labels) = load_labels_indexed(&labels_path, a.object)?;
     if let Some(want) = a.label {
         let k = file_index.iter().position(|&i| i == want).ok_or_else(|| {
@@ -160,9 +199,26 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         file_index = vec![file_index[k]];
         labels = vec![labels.swap_remove(k)];
     }
-    let data = a.data.or_else(crate::data::default_data_dir);
+    let data = a.data.clone().or_else(crate::data::default_data_dir);
     let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();
+    if a.task == Task::Motion {
+        let policy = policy.as_ref().ok_or_else(|| {
+            anyhow::anyhow!(
+                "--task motion needs a trained policy, not {}",
+                a.policy.display()
+            )
+        })?;
+        return run_motion(
+            &a,
+            policy,
+            &cfg,
+            &labels,
+            &file_index,
+            data.as_deref(),
+            threads,
+        );
+    }
     if gt_ik {
         labels = correct_labels(&model, &labels, data.as_deref(), &cfg)?;
     }
@@ -270,6 +326,133 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     print_table(&report);
     if let Some(path) = a.json {
         std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The motion targets named by `--targets`.
+fn motion_targets(spec: &str, data: Option<&Path>) -> anyhow::Result<(PathBuf, Vec<MotionTarget>)> {
+    let path = match spec {
+        "easy" | "hard" => data
+            .ok_or_else(|| {
+                anyhow::anyhow!(
+                    "--targets {spec}: needs the data directory (--data DIR or DGRASP_DATA)"
+                )
+            })?
+            .join("labels")
+            .join(format!("motion_eval_dict_{spec}.npz")),
+        file => PathBuf::from(file),
+    };
+    let targets = load_motion_targets(&path)?;
+    anyhow::ensure!(!targets.is_empty(), "{}: no motion targets", path.display());
+    Ok((path, targets))
+}
+
+/// `eval --task motion`: every label with its targets, in batches; table and JSON.
+fn run_motion(
+    a: &EvalArgs,
+    policy: &PolicySnapshot,
+    cfg: &TrainConfig,
+    labels: &[GraspLabel],
+    file_index: &[usize],
+    data: Option<&Path>,
+    threads: usize,
+) -> anyhow::Result<()> {
+    let (targets_path, targets) = motion_targets(&a.targets, data)?;
+    let per = a.targets_per_label.max(1);
+    // Episodes: (position in `labels`, target index).
+    let n_targets = targets.len();
+    let episodes: Vec<(usize, usize)> = (0..labels.len())
+        .flat_map(|k| (0..per).map(move |j| (k, (k * per + j) % n_targets)))
+        .collect();
+    eprintln!(
+        "eval motion: {} labels × {per} targets of {} = {} episodes, grasp {} + motion {} steps{}",
+        labels.len(),
+        targets_path.display(),
+        episodes.len(),
+        cfg.task.grasp_steps,
+        a.motion_steps,
+        if a.static_grasp { ", static grasp" } else { "" }
+    );
+    let model = HandModel::builtin_mano();
+    let controller = Controller::Policy(policy);
+    let progress = Progress::new("episodes", episodes.len(), 0);
+    let mut results = Vec::new();
+    for chunk in episodes.chunks(a.batch.max(1)) {
+        let part: Vec<GraspLabel> = chunk.iter().map(|&(k, _)| labels[k].clone()).collect();
+        let poses: Vec<Isometry3<f64>> = chunk
+            .iter()
+            .map(|&(k, t)| {
+                let p = targets[t].target_pose(&labels[k].object_grasp_pose);
+                Isometry3::from_parts(
+                    Translation3::new(p.position[0], p.position[1], p.position[2]),
+                    crate::sim::rotation::quat_from_wxyz(p.quaternion),
+                )
+            })
+            .collect();
+        let mut venv = VecEnv::new(
+            &model,
+            &cfg.sim,
+            &cfg.task,
+            &part,
+            1,
+            data,
+            mesh_collision(&cfg.mesh_collision)?,
+            threads,
+            cfg.seed,
+        )?;
+        anyhow::ensure!(
+            venv.observation_dim() == policy.layout.obs_dim,
+            "policy expects {} observations, the task gives {}",
+            policy.layout.obs_dim,
+            venv.observation_dim()
+        );
+        results.extend(motion_episodes(
+            &mut venv,
+            &controller,
+            &poses,
+            a.motion_steps,
+            a.static_grasp,
+            |i| file_index[chunk[i].0],
+            |i| chunk[i].1,
+        )?);
+        let held = results.iter().filter(|r| r.success).count();
+        progress.report(
+            results.len(),
+            &format!("held so far {held}/{}", results.len()),
+        );
+    }
+    let mut by_object: BTreeMap<u32, Vec<MotionResult>> = BTreeMap::new();
+    for r in &results {
+        by_object.entry(r.object).or_default().push(r.clone());
+    }
+    let report = serde_json::json!({
+        "labels": a.labels.as_ref().map_or(DEMO_LABELS.into(), |p| p.display().to_string()),
+        "targets": targets_path.display().to_string(),
+        "motion_steps": a.motion_steps,
+        "static_grasp": a.static_grasp,
+        "total": MotionTotals::of(&results),
+        "per_object": by_object.iter().map(|(k, v)| (k.to_string(), MotionTotals::of(v))).collect::<BTreeMap<_, _>>(),
+        "per_episode": results,
+    });
+    println!(
+        "{:>8} {:>9} {:>9} {:>9} {:>14}",
+        "object", "episodes", "success", "MPE m", "geodesic rad"
+    );
+    let row = |name: &str, t: &MotionTotals| {
+        println!(
+            "{name:>8} {:>9} {:>9.3} {:>9.4} {:>14.4}",
+            t.n_episodes, t.success, t.mpe_m, t.geodesic_rad
+        )
+    };
+    for (id, v) in &by_object {
+        row(&id.to_string(), &MotionTotals::of(v));
+    }
+    row("total", &MotionTotals::of(&results));
+    if let Some(path) = &a.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
             .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
         eprintln!("wrote {}", path.display());
     }

@@ -6,6 +6,7 @@ use crate::data::labels::GraspLabel;
 use crate::env::config::GraspTaskConfig;
 use crate::env::features::{TaskState, FEATURE_DIM, RAW_STATE_DIM};
 use crate::env::goal::GraspGoal;
+use crate::env::motion_synthesis::wrist_targets;
 use crate::env::reward::{keypoint_weights, RewardTerms};
 use crate::env::wrist_guidance::guided_translation_bias;
 use crate::sim::object::ObjectSpec;
@@ -25,6 +26,9 @@ pub enum Phase {
     Grasp,
     /// Evaluation test mode: table lowered, wrist targets frozen at the switch.
     Test,
+    /// Motion synthesis: ψ drives the wrist toward the object's target pose, the policy (or a
+    /// frozen PD hold) the fingers; the table stays.
+    Motion,
 }
 
 /// What one step returns.
@@ -54,6 +58,12 @@ pub struct GraspEnv {
     step: usize,
     /// Fixed PD targets (GT+PD): actions are ignored while set.
     hold: Option<Vec<f64>>,
+    /// The object's target pose in the motion phase (world).
+    motion_target: Isometry3<f64>,
+    /// Control steps since the motion phase began (ψ's ramp counter k).
+    motion_step: usize,
+    /// Finger PD targets frozen at the start of the motion phase ("static grasp" variant).
+    frozen_fingers: Option<Vec<f64>>,
 }
 
 impl GraspEnv {
@@ -84,6 +94,9 @@ impl GraspEnv {
             state,
             step: 0,
             hold: None,
+            motion_target: Isometry3::identity(),
+            motion_step: 0,
+            frozen_fingers: None,
             label,
         };
         env.reset(None)?;
@@ -142,6 +155,8 @@ impl GraspEnv {
         self.hold = hold.then(|| q.clone());
         self.action_mean = q;
         self.phase = Phase::Grasp;
+        self.motion_step = 0;
+        self.frozen_fingers = None;
         self.step = 0;
         self.read_state();
         Ok(())
@@ -190,6 +205,9 @@ impl GraspEnv {
             Err(e) => return Err(e),
         };
         if !reset_after_nan {
+            if self.phase == Phase::Motion {
+                self.motion_step += 1;
+            }
             self.read_state();
             // The next bias is the current configuration (the reference's actionMean_ = gc_).
             self.action_mean.copy_from_slice(&self.state.q);
@@ -228,17 +246,22 @@ impl GraspEnv {
         }
         let mut mean = self.action_mean.clone();
         if self.phase == Phase::Grasp && !self.config.ablations.no_wrist_guidance {
-            let o = &self.state.object_pose;
-            let object = Isometry3::from_parts(
-                Translation3::new(o[0], o[1], o[2]),
-                quat_from_wxyz([o[3], o[4], o[5], o[6]]),
-            );
             let b = guided_translation_bias(
                 &self.initial_wrist,
-                &object,
+                &self.object_pose(),
                 &self.goal.keypoints_object[0],
             );
             mean[..3].copy_from_slice(b.as_slice());
+        }
+        if self.phase == Phase::Motion {
+            let psi = wrist_targets(
+                self.motion_step,
+                &self.state.q[..6],
+                &self.initial_wrist,
+                &self.object_pose(),
+                &self.motion_target,
+            );
+            mean[..6].copy_from_slice(&psi);
         }
         let mut t: Vec<f64> = mean
             .iter()
@@ -248,6 +271,9 @@ impl GraspEnv {
             .collect();
         if self.phase == Phase::Test {
             t[..6].copy_from_slice(&self.frozen_wrist);
+        }
+        if let Some(f) = &self.frozen_fingers {
+            t[6..].copy_from_slice(&f[6..]);
         }
         for (v, [lo, hi]) in t.iter_mut().zip(&self.limits) {
             *v = v.clamp(*lo, *hi);
@@ -266,6 +292,34 @@ impl GraspEnv {
             .set_wrist_lift(TEST_MODE_TRANSLATION_GAIN, 10.0 * self.goal.object_mass);
         self.frozen_wrist.copy_from_slice(&self.state.q[..6]);
         Ok(())
+    }
+
+    /// Switches to the motion phase toward the object pose `target` (world): ψ biases the wrist
+    /// targets each step, the wrist translation gain becomes 500 with a feed-forward of 10 ×
+    /// object mass upward (as in test mode), the table stays. With `freeze_fingers`, the finger
+    /// targets stay at the current configuration ("static grasp": the policy's finger actions
+    /// are ignored).
+    pub fn enter_motion_mode(&mut self, target: Isometry3<f64>, freeze_fingers: bool) {
+        self.phase = Phase::Motion;
+        self.motion_target = target;
+        self.motion_step = 0;
+        self.world
+            .set_wrist_lift(TEST_MODE_TRANSLATION_GAIN, 10.0 * self.goal.object_mass);
+        self.frozen_fingers = freeze_fingers.then(|| self.state.q.clone());
+    }
+
+    /// The object's target pose of the motion phase (world; identity before one is set).
+    pub fn motion_target(&self) -> Isometry3<f64> {
+        self.motion_target
+    }
+
+    /// The object's current pose (world).
+    pub fn object_pose(&self) -> Isometry3<f64> {
+        let o = &self.state.object_pose;
+        Isometry3::from_parts(
+            Translation3::new(o[0], o[1], o[2]),
+            quat_from_wxyz([o[3], o[4], o[5], o[6]]),
+        )
     }
 
     /// The episode's initial wrist frame (the hand base), world.

@@ -173,4 +173,23 @@ impl VecEnv {
         self.pool
             .install(|| envs.par_iter_mut().try_for_each(|e| e.enter_test_mode()))
     }
+
+    /// Switches environment i to the motion phase toward `targets[i]` (world object poses; see
+    /// [`GraspEnv::enter_motion_mode`]).
+    pub fn enter_motion_mode(
+        &mut self,
+        targets: &[nalgebra::Isometry3<f64>],
+        freeze_fingers: bool,
+    ) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            targets.len() == self.envs.len(),
+            "{} motion targets for {} environments",
+            targets.len(),
+            self.envs.len()
+        );
+        for (e, t) in self.envs.iter_mut().zip(targets) {
+            e.enter_motion_mode(*t, freeze_fingers);
+        }
+        Ok(())
+    }
 }

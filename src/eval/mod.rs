@@ -3,5 +3,6 @@
 pub mod grasp_test;
 pub mod interpenetration;
 pub mod label_ik;
+pub mod motion;
 pub mod recording;
 pub mod runner;

@@ -25,7 +25,8 @@ pub enum Controller<'a> {
 }
 
 impl Controller<'_> {
-    fn act(&self, obs: &[f32], n: usize) -> Vec<f32> {
+    /// Actions for a batch of `n` observations (the mean for a policy, zeros for GT+PD).
+    pub fn act(&self, obs: &[f32], n: usize) -> Vec<f32> {
         match self {
             Self::Policy(p) => p.act_mean(obs, n),
             Self::HoldLabel => vec![0.0; n * 51],

@@ -1,0 +1,147 @@
+//! Motion evaluation (paper table 3): grasp phase, then the motion phase toward a target object
+//! pose; at the end the object must still be held, and its pose error is measured: MPE (m,
+//! position) and the geodesic distance of the orientations (rad, the angle of R_targetᵀ·R).
+
+use crate::env::vec_env::VecEnv;
+use crate::eval::runner::Controller;
+use nalgebra::Isometry3;
+
+/// Outcome of one (label, target) episode.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MotionResult {
+    /// Label index in its file.
+    pub label: usize,
+    /// Object id.
+    pub object: u32,
+    /// Target index in its file.
+    pub target: usize,
+    /// The object is still held at the end: touched by a hand link and off the table.
+    pub success: bool,
+    /// Mean position error at the end (m).
+    pub mpe_m: f64,
+    /// Geodesic orientation error at the end (rad).
+    pub geodesic_rad: f64,
+}
+
+/// Totals over motion results.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct MotionTotals {
+    /// Fraction held at the end.
+    pub success: f64,
+    /// Mean MPE (m).
+    pub mpe_m: f64,
+    /// Mean geodesic distance (rad).
+    pub geodesic_rad: f64,
+    /// Episodes.
+    pub n_episodes: usize,
+}
+
+impl MotionTotals {
+    /// Aggregates results (means over all episodes, held or not).
+    pub fn of(results: &[MotionResult]) -> Self {
+        let n = results.len();
+        if n == 0 {
+            return Self::default();
+        }
+        let nf = n as f64;
+        Self {
+            success: results.iter().filter(|r| r.success).count() as f64 / nf,
+            mpe_m: results.iter().map(|r| r.mpe_m).sum::<f64>() / nf,
+            geodesic_rad: results.iter().map(|r| r.geodesic_rad).sum::<f64>() / nf,
+            n_episodes: n,
+        }
+    }
+}
+
+/// Position error (m) and geodesic angle (rad) between two poses.
+pub fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f64) {
+    let mpe = (current.translation.vector - target.translation.vector).norm();
+    let geodesic = current.rotation.angle_to(&target.rotation);
+    (mpe, geodesic)
+}
+
+/// Runs the grasp phase (policy acting, deterministic), then `motion_steps` of motion toward
+/// `targets[i]` for environment i; `label_of(i)` and `target_of(i)` name the label and target.
+/// With `freeze_fingers` the fingers are held by PD at their pose at the switch ("static
+/// grasp").
+#[allow(clippy::too_many_arguments)]
+pub fn motion_episodes(
+    venv: &mut VecEnv,
+    controller: &Controller,
+    targets: &[Isometry3<f64>],
+    motion_steps: usize,
+    freeze_fingers: bool,
+    label_of: impl Fn(usize) -> usize,
+    target_of: impl Fn(usize) -> usize,
+) -> anyhow::Result<Vec<MotionResult>> {
+    let n = venv.len();
+    venv.reset(false)?;
+    let grasp_steps = venv.envs().first().map_or(0, |e| e.config().grasp_steps);
+    let mut obs = Vec::new();
+    for _ in 0..grasp_steps {
+        venv.observe(&mut obs);
+        let a = controller.act(&obs, n);
+        venv.step(&a)?;
+    }
+    venv.enter_motion_mode(targets, freeze_fingers)?;
+    for _ in 0..motion_steps {
+        venv.observe(&mut obs);
+        let a = controller.act(&obs, n);
+        venv.step(&a)?;
+    }
+    Ok(venv
+        .envs()
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let (mpe_m, geodesic_rad) = pose_error(&e.object_pose(), &targets[i]);
+            let contacts = e.world().contacts();
+            MotionResult {
+                label: label_of(i),
+                object: e.label().object.id,
+                target: target_of(i),
+                success: contacts.touching.iter().any(|&t| t) && !contacts.object_touches_table,
+                mpe_m,
+                geodesic_rad,
+            }
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    #[test]
+    fn pose_error_is_distance_and_rotation_angle() {
+        let a = Isometry3::translation(0.1, 0.2, 0.3);
+        let b = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.1, 0.5, 0.7),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.4),
+        );
+        let (mpe, geo) = pose_error(&a, &b);
+        assert!((mpe - 0.5).abs() < 1e-12);
+        assert!((geo - 0.4).abs() < 1e-12);
+        let totals = MotionTotals::of(&[
+            MotionResult {
+                label: 0,
+                object: 1,
+                target: 0,
+                success: true,
+                mpe_m: 0.1,
+                geodesic_rad: 0.2,
+            },
+            MotionResult {
+                label: 1,
+                object: 1,
+                target: 1,
+                success: false,
+                mpe_m: 0.3,
+                geodesic_rad: 0.4,
+            },
+        ]);
+        assert_eq!(totals.success, 0.5);
+        assert!((totals.mpe_m - 0.2).abs() < 1e-12 && (totals.geodesic_rad - 0.3).abs() < 1e-12);
+    }
+}
