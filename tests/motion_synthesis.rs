@@ -53,3 +53,90 @@ fn psi_brings_a_held_object_to_its_target() {
     assert!(pos_err < 0.01, "position error {pos_err} m");
     assert!(rot_err < 0.05, "rotation error {rot_err} rad");
 }
+
+/// The command line: `train-motion --from` a policy runs episodes with a motion phase (its
+/// episode length is grasp + motion steps), and `eval --task motion` reports success, MPE and
+/// geodesic in JSON.
+#[test]
+fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
+    let exe = env!("CARGO_BIN_EXE_dgrasp");
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("motion");
+    let out = std::process::Command::new(exe)
+        .args([
+            "train-motion",
+            "--from",
+            "assets/pretrained/demo",
+            "--object",
+            "101",
+            "--envs-per-label",
+            "1",
+            "--iterations",
+            "1",
+            "--set",
+            "task.motion.steps=5",
+            "--set",
+            "eval_every=0",
+            "--out",
+        ])
+        .arg(&run)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("65 steps/episode"), "{log}");
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["task"]["motion"]["steps"], 5);
+
+    // A motion-target file of our own: lift by 5 cm, no rotation.
+    let targets = tmp.path().join("targets.npz");
+    let mut f = dgrasp::data::arrays::ArrayFile::default();
+    for (name, data) in [
+        ("target_pos", vec![0.0, 0.0, 0.05]),
+        ("ang_noise", vec![0.0; 3]),
+    ] {
+        f.arrays.insert(
+            name.into(),
+            dgrasp::data::arrays::Array {
+                shape: vec![1, 3],
+                data,
+            },
+        );
+    }
+    f.write_npz(&targets, &[]).unwrap();
+    let json = tmp.path().join("motion.json");
+    let out = std::process::Command::new(exe)
+        .args([
+            "eval",
+            "--task",
+            "motion",
+            "--motion-steps",
+            "10",
+            "--object",
+            "101",
+        ])
+        .arg("--policy")
+        .arg(&run)
+        .arg("--targets")
+        .arg(&targets)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let total = &r["total"];
+    assert!(total["mpe_m"].as_f64().unwrap() >= 0.0);
+    assert!(total["geodesic_rad"].as_f64().unwrap() >= 0.0);
+    assert!((0.0..=1.0).contains(&total["success"].as_f64().unwrap()));
+    assert_eq!(
+        total["n_episodes"].as_u64().unwrap() as usize,
+        r["per_episode"].as_array().unwrap().len()
+    );
+}

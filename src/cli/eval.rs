@@ -140,7 +140,7 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
 }
 
 /// The policy and the settings it was trained with.
-fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)> {
+pub fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)> {
     let (dir, file) = if path.is_dir() {
         (path.to_path_buf(), path.join("policy.json"))
     } else {

@@ -26,8 +26,8 @@ pub struct Cli {
 enum Command {
     /// Train a grasping policy with PPO on a label file (default: the built-in demo labels).
     TrainGrasp(train_grasp::TrainGraspArgs),
-    /// Fine-tune a grasping policy with motion synthesis (not built yet).
-    TrainMotion(NotBuiltArgs),
+    /// Fine-tune a grasping policy (`--from`) in episodes with a motion phase after the grasp.
+    TrainMotion(train_grasp::TrainGraspArgs),
     /// Evaluate a trained policy with the grasp stability test (success, SimDist, contact ratio).
     Eval(eval::EvalArgs),
     /// Run and record one label's stability-test episode (default: the demo policy and labels).
@@ -53,19 +53,12 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
-/// Arguments of a subcommand that is not built yet (accepted and ignored).
-#[derive(clap::Args, Debug)]
-struct NotBuiltArgs {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-    rest: Vec<String>,
-}
-
 /// Runs the command line; returns the process exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::TrainGrasp(a) => train_grasp::run(a),
-        Command::TrainMotion(_) => not_built("train-motion"),
+        Command::TrainMotion(a) => train_grasp::run_motion(a),
         Command::Eval(a) => eval::run(a),
         Command::Rollout(a) => eval::rollout(a),
         Command::Render(a) => view::render(a),
@@ -89,8 +82,4 @@ pub fn main() -> ExitCode {
 /// The thread count asked for, or all cores.
 fn threads_or_all(threads: Option<usize>) -> usize {
     threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-}
-
-fn not_built(name: &str) -> anyhow::Result<()> {
-    anyhow::bail!("`dgrasp {name}` is not built yet (see the issue tracker); nothing was run")
 }

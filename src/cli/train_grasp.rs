@@ -105,6 +105,11 @@ pub struct TrainGraspArgs {
     /// Continue the run in this directory from its last checkpoint.
     #[arg(long)]
     resume: Option<PathBuf>,
+    /// Start from this policy's networks and std (a run or policy directory, or a
+    /// `policy.json`/checkpoint file) instead of a fresh initialisation; the optimiser starts
+    /// fresh. The observation statistics come along when the policy has them.
+    #[arg(long)]
+    from: Option<PathBuf>,
 }
 
 /// What the run dir's `run.json` records about its inputs.
@@ -142,6 +147,30 @@ pub fn apply_set(config: &mut serde_json::Value, set: &str) -> anyhow::Result<()
         node = obj.get_mut(*part).expect("checked");
     }
     unreachable!("split yields at least one part")
+}
+
+/// One motion target per environment, sampled in the configured ranges around its label's
+/// object grasp pose.
+fn sample_motion_targets(
+    venv: &VecEnv,
+    m: &crate::env::config::MotionPhaseConfig,
+    rng: &mut Rng,
+) -> Vec<nalgebra::Isometry3<f64>> {
+    venv.envs()
+        .iter()
+        .map(|e| {
+            let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform();
+            let t = crate::data::motion_targets::MotionTarget {
+                displacement: std::array::from_fn(|k| u(m.position_min[k], m.position_max[k])),
+                rotation_euler_xyz: std::array::from_fn(|_| u(m.angle_min, m.angle_max)),
+            };
+            let p = t.target_pose(&e.label().object_grasp_pose);
+            nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(p.position[0], p.position[1], p.position[2]),
+                crate::sim::rotation::quat_from_wxyz(p.quaternion),
+            )
+        })
+        .collect()
 }
 
 /// Loads the labels of a run (optionally one object).
@@ -207,6 +236,17 @@ struct IterationMetrics {
 
 /// Runs `dgrasp train-grasp`.
 pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
+    train(args, &[])
+}
+
+/// Runs `dgrasp train-motion`: `train-grasp` with the motion phase on (240 steps after the
+/// grasp phase toward targets sampled in the easy ranges, unless `--set task.motion.…` says
+/// otherwise), usually continuing a grasp policy given by `--from`.
+pub fn run_motion(args: TrainGraspArgs) -> anyhow::Result<()> {
+    train(args, &["task.motion.steps=240"])
+}
+
+fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
     let (run_dir, cfg, inputs) = if let Some(dir) = &args.resume {
         let cfg: TrainConfig = read_json(&dir.join("config.json"))?;
         let inputs: RunInputs = read_json(&dir.join("run.json"))?;
@@ -225,7 +265,11 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
             }
             None => serde_json::to_value(TrainConfig::default())?,
         };
-        for s in &args.sets {
+        for s in preset
+            .iter()
+            .copied()
+            .chain(args.sets.iter().map(String::as_str))
+        {
             apply_set(&mut value, s)?;
         }
         let mut cfg: TrainConfig = serde_json::from_value(value).context("--set values")?;
@@ -283,29 +327,45 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
 
     // Fresh or resumed learner.
     let latest = run_dir.join("checkpoints/latest.json");
-    let (mut learner, mut normalizer, mut rng, mut start, mut env_steps) =
-        if args.resume.is_some() && latest.exists() {
-            let ck: Checkpoint<Vec<Xorshift>> = read_json(&latest)?;
-            venv.set_rng_states(ck.env_rngs)?;
+    let (mut learner, mut normalizer, mut rng, mut start, mut env_steps) = if args.resume.is_some()
+        && latest.exists()
+    {
+        let ck: Checkpoint<Vec<Xorshift>> = read_json(&latest)?;
+        venv.set_rng_states(ck.env_rngs)?;
+        anyhow::ensure!(
+            ck.learner.layout.obs_dim == obs_dim,
+            "{}: observation length {} differs from this run's {obs_dim}",
+            latest.display(),
+            ck.learner.layout.obs_dim
+        );
+        (
+            ck.learner,
+            ck.normalizer,
+            ck.rng,
+            ck.iteration,
+            ck.env_steps,
+        )
+    } else {
+        let mut rng = Rng::new(cfg.seed);
+        let mut learner = LearnerState::new(obs_dim, 51, &cfg.ppo, &mut rng);
+        let mut norm = cfg.obs_normalization.then(|| ObsNormalizer::new(obs_dim));
+        if let Some(from) = &args.from {
+            let (p, _) = crate::cli::eval::load_policy(from)?;
             anyhow::ensure!(
-                ck.learner.layout.obs_dim == obs_dim,
-                "{}: observation length {} differs from this run's {obs_dim}",
-                latest.display(),
-                ck.learner.layout.obs_dim
-            );
-            (
-                ck.learner,
-                ck.normalizer,
-                ck.rng,
-                ck.iteration,
-                ck.env_steps,
-            )
-        } else {
-            let mut rng = Rng::new(cfg.seed);
-            let learner = LearnerState::new(obs_dim, 51, &cfg.ppo, &mut rng);
-            let norm = cfg.obs_normalization.then(|| ObsNormalizer::new(obs_dim));
-            (learner, norm, rng, 0, 0u64)
-        };
+                    p.layout == learner.layout,
+                    "{}: its networks ({} observations, {} parameters) differ from this run's ({obs_dim}, {})",
+                    from.display(),
+                    p.layout.obs_dim,
+                    p.layout.len,
+                    learner.layout.len
+                );
+            learner.params = p.params;
+            if p.normalizer.is_some() {
+                norm = p.normalizer;
+            }
+        }
+        (learner, norm, rng, 0, 0u64)
+    };
     let metrics_path = run_dir.join("metrics.csv");
     truncate_metrics(&metrics_path, start)?;
     let mut events = EventWriter::open(&run_dir.join("events"), start)?;
@@ -351,6 +411,10 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
             if step + 1 == cfg.task.grasp_steps {
                 m.contact_ratio_end_of_grasp =
                     out.terms.iter().map(|t| t.contact).sum::<f64>() / n_envs as f64;
+                if cfg.task.motion.steps > 0 {
+                    let targets = sample_motion_targets(&venv, &cfg.task.motion, &mut rng);
+                    venv.enter_motion_mode(&targets, cfg.task.motion.freeze_fingers)?;
+                }
             }
         }
         venv.observe(&mut obs);

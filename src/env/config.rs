@@ -85,6 +85,44 @@ pub struct GraspTaskConfig {
     /// `impulse_reference_dt / dt` so the reward sees the force the reference's 2.22 ms step
     /// would report.
     pub impulse_reference_dt: f64,
+    /// Motion phase after the grasp phase (`train-motion`); off when `steps` is 0.
+    #[serde(default)]
+    pub motion: MotionPhaseConfig,
+}
+
+/// The motion phase of training episodes: after the grasp phase ψ moves the object toward a
+/// target sampled per episode (displacement uniform in [min, max] per world axis added to the
+/// label's object grasp position; each Euler XYZ angle uniform in [angle_min, angle_max],
+/// applied before the grasp orientation, as the reference's `motion_eval_dict`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionPhaseConfig {
+    /// Motion-phase control steps (0: no motion phase; the grasp task's `trail_steps` follow).
+    pub steps: usize,
+    /// Lower bound of the target displacement (m, world).
+    pub position_min: [f64; 3],
+    /// Upper bound of the target displacement (m, world).
+    pub position_max: [f64; 3],
+    /// Lower bound of each target Euler angle (rad).
+    pub angle_min: f64,
+    /// Upper bound of each target Euler angle (rad).
+    pub angle_max: f64,
+    /// Fingers frozen by PD during the motion phase ("static grasp").
+    pub freeze_fingers: bool,
+}
+
+impl Default for MotionPhaseConfig {
+    /// Off; ranges of the reference's easy targets (x, y ±0.2 m, z 0…0.3 m, angles 0…0.5 rad).
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            position_min: [-0.2, -0.2, 0.0],
+            position_max: [0.2, 0.2, 0.3],
+            angle_min: 0.0,
+            angle_max: 0.5,
+            freeze_fingers: false,
+        }
+    }
 }
 
 impl Default for GraspTaskConfig {
@@ -103,14 +141,19 @@ impl Default for GraspTaskConfig {
             reset_noise_rotation: 0.05,
             reward_clip_min: None,
             impulse_reference_dt: 0.00222,
+            motion: MotionPhaseConfig::default(),
         }
     }
 }
 
 impl GraspTaskConfig {
-    /// Control steps per episode.
+    /// Control steps per episode: the grasp phase, then the motion phase if on, else the trail.
     pub fn episode_steps(&self) -> usize {
-        self.grasp_steps + self.trail_steps
+        if self.motion.steps > 0 {
+            self.grasp_steps + self.motion.steps
+        } else {
+            self.grasp_steps + self.trail_steps
+        }
     }
 
     /// Per-coordinate action scale (51).
