@@ -197,6 +197,35 @@ impl TriMesh {
         })
     }
 
+    /// A closed box with half extents `h` centred at the origin (12 outward triangles).
+    pub fn cuboid(h: [f64; 3]) -> Self {
+        let vertices = (0..8)
+            .map(|c| {
+                [
+                    if c & 1 == 0 { -h[0] } else { h[0] },
+                    if c & 2 == 0 { -h[1] } else { h[1] },
+                    if c & 4 == 0 { -h[2] } else { h[2] },
+                ]
+            })
+            .collect();
+        let quads: [[u32; 4]; 6] = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        Self {
+            vertices,
+            triangles,
+        }
+    }
+
     /// Size of the axis-aligned bounding box (m).
     pub fn extent(&self) -> [f64; 3] {
         let mut lo = [f64::INFINITY; 3];

@@ -467,35 +467,6 @@ mod tests {
     use super::*;
     use nalgebra::{UnitQuaternion, Vector3};
 
-    /// A closed axis-aligned box mesh with half extents `h` (outward triangles).
-    fn box_mesh(h: [f64; 3]) -> TriMesh {
-        let v: Vec<[f64; 3]> = (0..8)
-            .map(|c| {
-                [
-                    if c & 1 == 0 { -h[0] } else { h[0] },
-                    if c & 2 == 0 { -h[1] } else { h[1] },
-                    if c & 4 == 0 { -h[2] } else { h[2] },
-                ]
-            })
-            .collect();
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let triangles = quads
-            .iter()
-            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .collect();
-        TriMesh {
-            vertices: v,
-            triangles,
-        }
-    }
-
     fn one_part(solid: Solid) -> HandSolids {
         HandSolids {
             parts: vec![(0, Isometry3::identity(), solid)],
@@ -504,7 +475,7 @@ mod tests {
 
     #[test]
     fn voxelised_box_has_the_box_volume() {
-        let g = SolidGrid::from_mesh(&box_mesh([0.02, 0.015, 0.01]), 0.001);
+        let g = SolidGrid::from_mesh(&TriMesh::cuboid([0.02, 0.015, 0.01]), 0.001);
         let exact = 0.04 * 0.03 * 0.02;
         assert!((g.volume() - exact).abs() / exact < 0.02, "{}", g.volume());
         assert!(g.contains(&Point3::new(0.019, -0.014, 0.009)));
@@ -520,7 +491,10 @@ mod tests {
         let v = link.volume_inside(&[pose], &object, &Isometry3::identity(), 0.0005);
         assert!((v * 1e6 - 2.0).abs() < 0.02, "{} cm³", v * 1e6);
         // The same with the object as a voxelised mesh and both bodies rotated together.
-        let mesh = Solid::Grid(Arc::new(SolidGrid::from_mesh(&box_mesh([0.05; 3]), 0.0005)));
+        let mesh = Solid::Grid(Arc::new(SolidGrid::from_mesh(
+            &TriMesh::cuboid([0.05; 3]),
+            0.0005,
+        )));
         let turn = Isometry3::from_parts(
             Translation3::new(0.3, 0.1, 0.6),
             UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.5, 0.8)),

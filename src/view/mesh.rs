@@ -35,26 +35,7 @@ impl ViewMesh {
 
     /// A box with half extents `h`, centred at the origin.
     pub fn cuboid(h: [f64; 3]) -> Self {
-        let mut m = Self::default();
-        let v = |c: usize| {
-            Point3::new(
-                if c & 1 == 0 { -h[0] } else { h[0] },
-                if c & 2 == 0 { -h[1] } else { h[1] },
-                if c & 4 == 0 { -h[2] } else { h[2] },
-            )
-        };
-        for q in [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ] {
-            m.push(v(q[0]), v(q[1]), v(q[2]));
-            m.push(v(q[0]), v(q[2]), v(q[3]));
-        }
-        m
+        Self::from_trimesh(&TriMesh::cuboid(h))
     }
 
     /// A surface of revolution about z through `profile` rows (z, radius), top to bottom, with
