@@ -14,8 +14,17 @@ struct Builder {
 }
 
 impl Builder {
-    /// Appends `data` (f32 components, `kind` VEC3/VEC4/SCALAR) and returns its accessor index.
-    fn accessor(&mut self, data: &[f32], kind: &str, components: usize, bounds: bool) -> usize {
+    /// Appends `data` (f32 components, `kind` VEC3/VEC4/SCALAR) and returns its accessor index;
+    /// `vertex` marks vertex attributes (buffer view target ARRAY_BUFFER), `bounds` writes
+    /// min/max.
+    fn accessor(
+        &mut self,
+        data: &[f32],
+        kind: &str,
+        components: usize,
+        bounds: bool,
+        vertex: bool,
+    ) -> usize {
         while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
@@ -23,11 +32,15 @@ impl Builder {
         for v in data {
             self.bin.extend(v.to_le_bytes());
         }
-        self.views.push(json!({
+        let mut view = json!({
             "buffer": 0,
             "byteOffset": offset,
             "byteLength": data.len() * 4,
-        }));
+        });
+        if vertex {
+            view["target"] = json!(34962);
+        }
+        self.views.push(view);
         let mut a = json!({
             "bufferView": self.views.len() - 1,
             "componentType": 5126,
@@ -70,7 +83,7 @@ pub fn episode_glb(scene: &EpisodeScene) -> Vec<u8> {
     let times: Vec<f32> = (0..scene.frames)
         .map(|f| (f as f64 * CONTROL_DT) as f32)
         .collect();
-    let time_acc = b.accessor(&times, "SCALAR", 1, true);
+    let time_acc = b.accessor(&times, "SCALAR", 1, true, false);
     let mut samplers = Vec::new();
     let mut channels = Vec::new();
     for (i, part) in scene.parts.iter().enumerate() {
@@ -83,8 +96,8 @@ pub fn episode_glb(scene: &EpisodeScene) -> Vec<u8> {
             });
         let pos: Vec<f32> = part.mesh.positions.iter().flatten().copied().collect();
         let nor: Vec<f32> = part.mesh.normals.iter().flatten().copied().collect();
-        let pa = b.accessor(&pos, "VEC3", 3, true);
-        let na = b.accessor(&nor, "VEC3", 3, false);
+        let pa = b.accessor(&pos, "VEC3", 3, true, true);
+        let na = b.accessor(&nor, "VEC3", 3, false, true);
         meshes.push(json!({
             "name": part.name,
             "primitives": [{"attributes": {"POSITION": pa, "NORMAL": na}, "material": m}],
@@ -117,8 +130,8 @@ pub fn episode_glb(scene: &EpisodeScene) -> Vec<u8> {
                     [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
                 })
                 .collect();
-            let ta = b.accessor(&tr, "VEC3", 3, false);
-            let ra = b.accessor(&ro, "VEC4", 4, false);
+            let ta = b.accessor(&tr, "VEC3", 3, false, false);
+            let ra = b.accessor(&ro, "VEC4", 4, false, false);
             for (acc, path) in [(ta, "translation"), (ra, "rotation")] {
                 samplers.push(json!({"input": time_acc, "output": acc, "interpolation": "LINEAR"}));
                 channels.push(json!({
