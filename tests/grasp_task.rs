@@ -11,7 +11,9 @@ use dgrasp::sim::rotation::euler_xyz_to_quat;
 use dgrasp::sim::world::{HandState, HandWorld, ObjectState, SimConfig};
 use nalgebra::{Isometry3, Translation3, Vector3};
 use std::path::Path;
-use std::process::Command;
+
+mod cli_run;
+use cli_run::{dgrasp, dgrasp_ok};
 
 #[test]
 fn features_vanish_at_the_label_pose() {
@@ -73,35 +75,30 @@ fn features_vanish_at_the_label_pose() {
 }
 
 fn train(dir: &Path, extra: &[&str]) {
-    let exe = env!("CARGO_BIN_EXE_dgrasp");
-    let out = Command::new(exe)
-        .args([
-            "train-grasp",
-            "--object",
-            "101",
-            "--envs-per-label",
-            "1",
-            "--threads",
-            "2",
-            "--set",
-            "task.grasp_steps=4",
-            "--set",
-            "task.trail_steps=4",
-            "--set",
-            "eval_every=0",
-            "--set",
-            "checkpoint_every=1",
-        ])
-        .args(extra)
-        .arg("--out")
-        .arg(dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let mut args: Vec<std::ffi::OsString> = [
+        "train-grasp",
+        "--object",
+        "101",
+        "--envs-per-label",
+        "1",
+        "--threads",
+        "2",
+        "--set",
+        "task.grasp_steps=4",
+        "--set",
+        "task.trail_steps=4",
+        "--set",
+        "eval_every=0",
+        "--set",
+        "checkpoint_every=1",
+    ]
+    .iter()
+    .chain(extra)
+    .map(Into::into)
+    .collect();
+    args.push("--out".into());
+    args.push(dir.into());
+    dgrasp_ok(args);
 }
 
 #[test]
@@ -111,24 +108,19 @@ fn resume_continues_bit_for_bit_and_checkpoints_round_trip() {
     let split = tmp.path().join("split");
     train(&straight, &["--iterations", "3"]);
     train(&split, &["--iterations", "2"]);
-    let exe = env!("CARGO_BIN_EXE_dgrasp");
-    let out = Command::new(exe)
-        .args([
-            "train-grasp",
-            "--iterations",
-            "3",
-            "--threads",
-            "1",
-            "--resume",
-        ])
-        .arg(&split)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let mut resume: Vec<std::ffi::OsString> = [
+        "train-grasp",
+        "--iterations",
+        "3",
+        "--threads",
+        "1",
+        "--resume",
+    ]
+    .iter()
+    .map(Into::into)
+    .collect();
+    resume.push(split.clone().into());
+    dgrasp_ok(resume);
     let a = std::fs::read_to_string(straight.join("policy.json")).unwrap();
     let b = std::fs::read_to_string(split.join("policy.json")).unwrap();
     assert_eq!(a, b, "resumed run differs from the straight run");
@@ -152,13 +144,14 @@ fn resume_continues_bit_for_bit_and_checkpoints_round_trip() {
 
 #[test]
 fn bad_set_keys_are_named() {
-    let exe = env!("CARGO_BIN_EXE_dgrasp");
     let tmp = tempfile::tempdir().unwrap();
-    let out = Command::new(exe)
-        .args(["train-grasp", "--set", "ppo.learnin_rate=1", "--out"])
-        .arg(tmp.path().join("x"))
-        .output()
-        .unwrap();
+    let out = dgrasp([
+        std::ffi::OsString::from("train-grasp"),
+        "--set".into(),
+        "ppo.learnin_rate=1".into(),
+        "--out".into(),
+        tmp.path().join("x").into(),
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

@@ -7,6 +7,9 @@ use dgrasp::sim::scenarios::*;
 use dgrasp::sim::world::*;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
+mod cli_run;
+use cli_run::dgrasp_ok;
+
 #[test]
 fn psi_brings_a_held_object_to_its_target() {
     let model = HandModel::builtin_mano();
@@ -59,31 +62,26 @@ fn psi_brings_a_held_object_to_its_target() {
 /// geodesic in JSON.
 #[test]
 fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
-    let exe = env!("CARGO_BIN_EXE_dgrasp");
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("motion");
-    let out = std::process::Command::new(exe)
-        .args([
-            "train-motion",
-            "--from",
-            "assets/pretrained/demo",
-            "--object",
-            "101",
-            "--envs-per-label",
-            "1",
-            "--iterations",
-            "1",
-            "--set",
-            "task.motion.steps=5",
-            "--set",
-            "eval_every=0",
-            "--out",
-        ])
-        .arg(&run)
-        .output()
-        .unwrap();
-    let log = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{log}");
+    let run_s = run.to_str().unwrap();
+    let log = dgrasp_ok([
+        "train-motion",
+        "--from",
+        "assets/pretrained/demo",
+        "--object",
+        "101",
+        "--envs-per-label",
+        "1",
+        "--iterations",
+        "1",
+        "--set",
+        "task.motion.steps=5",
+        "--set",
+        "eval_every=0",
+        "--out",
+        run_s,
+    ]);
     assert!(log.contains("65 steps/episode"), "{log}");
     let cfg: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
@@ -106,29 +104,21 @@ fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
     }
     f.write_npz(&targets, &[]).unwrap();
     let json = tmp.path().join("motion.json");
-    let out = std::process::Command::new(exe)
-        .args([
-            "eval",
-            "--task",
-            "motion",
-            "--motion-steps",
-            "10",
-            "--object",
-            "101",
-        ])
-        .arg("--policy")
-        .arg(&run)
-        .arg("--targets")
-        .arg(&targets)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    dgrasp_ok([
+        "eval",
+        "--task",
+        "motion",
+        "--motion-steps",
+        "10",
+        "--object",
+        "101",
+        "--policy",
+        run_s,
+        "--targets",
+        targets.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let total = &r["total"];

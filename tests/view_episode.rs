@@ -5,19 +5,9 @@
 use dgrasp::eval::recording::EpisodeRecord;
 use dgrasp::view::scene::{HAND_COLOR, OBJECT_COLOR, TABLE_COLOR};
 use std::path::Path;
-use std::process::Command;
 
-fn dgrasp(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dgrasp"))
-        .args(args)
-        .output()
-        .expect("run dgrasp");
-    assert!(
-        out.status.success(),
-        "dgrasp {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
+mod cli_run;
+use cli_run::dgrasp_ok as dgrasp;
 
 /// Decodes the RGB pixels of a PNG written by the project (one IDAT stream, filter 0 rows).
 fn decode_png(bytes: &[u8]) -> (usize, usize, Vec<[u8; 3]>) {
@@ -65,7 +55,7 @@ fn a_recorded_demo_episode_renders_and_exports() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("rec");
     let rec_s = rec.to_str().unwrap();
-    dgrasp(&["rollout", "--label", "2", "--record", rec_s]);
+    dgrasp(["rollout", "--label", "2", "--record", rec_s]);
     let episode = rec.join("episode_0002.npz");
     let record = EpisodeRecord::read(&episode).unwrap();
     assert_eq!(record.label, 2);
@@ -76,7 +66,7 @@ fn a_recorded_demo_episode_renders_and_exports() {
     );
 
     let png_dir = dir.path().join("png");
-    dgrasp(&[
+    dgrasp([
         "render",
         rec_s,
         "--out",
@@ -101,7 +91,7 @@ fn a_recorded_demo_episode_renders_and_exports() {
     assert!(png_dir.join("contact_sheet.png").exists());
 
     let glb = dir.path().join("episode.glb");
-    dgrasp(&[
+    dgrasp([
         "export-gltf",
         episode.to_str().unwrap(),
         "--out",
