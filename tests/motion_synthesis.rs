@@ -118,7 +118,15 @@ fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
         targets.to_str().unwrap(),
         "--json",
         json.to_str().unwrap(),
+        "--record",
+        tmp.path().join("rec").to_str().unwrap(),
     ]);
+    // The recorded episode: initial state + 60 grasp + 10 motion steps, phases 0 then 2.
+    let episode = tmp.path().join("rec").join("episode_0000_target_000.npz");
+    let rec = dgrasp::eval::recording::EpisodeRecord::read(&episode).unwrap();
+    assert_eq!(rec.len(), 71);
+    assert!(rec.phase[..61].iter().all(|&p| p == 0.0));
+    assert!(rec.phase[61..].iter().all(|&p| p == 2.0));
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let total = &r["total"];

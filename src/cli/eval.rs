@@ -49,7 +49,8 @@ pub struct EvalArgs {
     /// Threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Record every episode (npz per label, plus GraspXL's layout) into this directory.
+    /// Record every episode into this directory: for the grasp task `episode_NNNN.npz` per
+    /// label plus GraspXL's layout; for motion `episode_NNNN_target_TTT.npz`.
     #[arg(long)]
     record: Option<PathBuf>,
     /// What to evaluate: `grasp` (the stability test) or `motion` (grasp, then ψ moves the
@@ -409,7 +410,7 @@ fn run_motion(
             policy.layout.obs_dim,
             venv.observation_dim()
         );
-        results.extend(motion_episodes(
+        let (r, records) = motion_episodes(
             &mut venv,
             &controller,
             &poses,
@@ -417,7 +418,19 @@ fn run_motion(
             a.static_grasp,
             |i| file_index[chunk[i].0],
             |i| chunk[i].1,
-        )?);
+            a.record.is_some(),
+        )?;
+        if let Some(dir) = &a.record {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
+            for (rec, res) in records.iter().zip(&r) {
+                rec.write(&dir.join(format!(
+                    "episode_{:04}_target_{:03}.npz",
+                    res.label, res.target
+                )))?;
+            }
+        }
+        results.extend(r);
         let held = results.iter().filter(|r| r.success).count();
         progress.report(
             results.len(),

@@ -3,7 +3,8 @@
 //! position) and the geodesic distance of the orientations (rad, the angle of R_targetᵀ·R).
 
 use crate::env::vec_env::VecEnv;
-use crate::eval::runner::Controller;
+use crate::eval::recording::EpisodeRecord;
+use crate::eval::runner::{new_records, record_step, Controller};
 use nalgebra::Isometry3;
 
 /// Outcome of one (label, target) episode.
@@ -63,7 +64,7 @@ pub fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f6
 /// Runs the grasp phase (policy acting, deterministic), then `motion_steps` of motion toward
 /// `targets[i]` for environment i; `label_of(i)` and `target_of(i)` name the label and target.
 /// With `freeze_fingers` the fingers are held by PD at their pose at the switch ("static
-/// grasp").
+/// grasp"). With `record`, every control step of every episode is recorded.
 #[allow(clippy::too_many_arguments)]
 pub fn motion_episodes(
     venv: &mut VecEnv,
@@ -73,23 +74,32 @@ pub fn motion_episodes(
     freeze_fingers: bool,
     label_of: impl Fn(usize) -> usize,
     target_of: impl Fn(usize) -> usize,
-) -> anyhow::Result<Vec<MotionResult>> {
+    record: bool,
+) -> anyhow::Result<(Vec<MotionResult>, Vec<EpisodeRecord>)> {
     let n = venv.len();
     venv.reset(false)?;
+    let mut records = if record {
+        new_records(venv, &label_of)
+    } else {
+        Vec::new()
+    };
     let grasp_steps = venv.envs().first().map_or(0, |e| e.config().grasp_steps);
     let mut obs = Vec::new();
-    for _ in 0..grasp_steps {
+    for k in 0..grasp_steps + motion_steps {
+        if record {
+            record_step(venv, &mut records);
+        }
+        if k == grasp_steps {
+            venv.enter_motion_mode(targets, freeze_fingers)?;
+        }
         venv.observe(&mut obs);
         let a = controller.act(&obs, n);
         venv.step(&a)?;
     }
-    venv.enter_motion_mode(targets, freeze_fingers)?;
-    for _ in 0..motion_steps {
-        venv.observe(&mut obs);
-        let a = controller.act(&obs, n);
-        venv.step(&a)?;
+    if record {
+        record_step(venv, &mut records);
     }
-    Ok(venv
+    let results = venv
         .envs()
         .iter()
         .enumerate()
@@ -105,7 +115,8 @@ pub fn motion_episodes(
                 geodesic_rad,
             }
         })
-        .collect())
+        .collect();
+    Ok((results, records))
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@ pub struct EpisodeRecord {
     pub contacts: Vec<Vec<f64>>,
     /// Per step: contact impulse per link (16, N·s at the reference step).
     pub impulses: Vec<Vec<f64>>,
-    /// Per step: 0 grasp phase, 1 test/motion phase.
+    /// Per step: 0 grasp phase, 1 test phase (table lowered), 2 motion phase (table stays).
     pub phase: Vec<f64>,
     /// The label's 21 target keypoints in the object frame (63, m): world targets are the
     /// object pose applied to them.

@@ -35,7 +35,7 @@ impl Controller<'_> {
 }
 
 /// Appends the current step of every environment to its record.
-fn record_step(venv: &VecEnv, records: &mut [EpisodeRecord]) {
+pub(crate) fn record_step(venv: &VecEnv, records: &mut [EpisodeRecord]) {
     for (r, e) in records.iter_mut().zip(venv.envs()) {
         let s = e.state();
         r.qpos.push(s.q.clone());
@@ -43,8 +43,39 @@ fn record_step(venv: &VecEnv, records: &mut [EpisodeRecord]) {
         r.object_pose.push(s.object_pose);
         r.contacts.push(s.touching.clone());
         r.impulses.push(s.impulses.clone());
-        r.phase.push(f64::from(u8::from(e.phase() == Phase::Test)));
+        r.phase.push(match e.phase() {
+            Phase::Grasp => 0.0,
+            Phase::Test => 1.0,
+            Phase::Motion => 2.0,
+        });
     }
+}
+
+/// Empty records of the episodes now starting in `venv` (label `label_of(env)`, base pose,
+/// target keypoints).
+pub(crate) fn new_records(venv: &VecEnv, label_of: &impl Fn(usize) -> usize) -> Vec<EpisodeRecord> {
+    venv.envs()
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let b = e.initial_wrist();
+            let t = b.translation.vector;
+            let q = crate::sim::rotation::quat_to_wxyz(&b.rotation);
+            EpisodeRecord {
+                label: label_of(i),
+                object: e.label().object.id,
+                base_pose: [t.x, t.y, t.z, q[0], q[1], q[2], q[3]],
+                target_keypoints_object: e
+                    .label()
+                    .keypoints_object
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .collect(),
+                ..Default::default()
+            }
+        })
+        .collect()
 }
 
 /// Grasp phase, then `test_steps` in test mode; one result per environment, `label_of(env)`
@@ -70,29 +101,8 @@ pub fn grasp_stability(
             GT_PD_SETTLE_STEPS
         }
     };
-    let mut records: Vec<EpisodeRecord> = if record {
-        venv.envs()
-            .iter()
-            .enumerate()
-            .map(|(i, e)| {
-                let b = e.initial_wrist();
-                let t = b.translation.vector;
-                let q = crate::sim::rotation::quat_to_wxyz(&b.rotation);
-                EpisodeRecord {
-                    label: label_of(i),
-                    object: e.label().object.id,
-                    base_pose: [t.x, t.y, t.z, q[0], q[1], q[2], q[3]],
-                    target_keypoints_object: e
-                        .label()
-                        .keypoints_object
-                        .iter()
-                        .flatten()
-                        .copied()
-                        .collect(),
-                    ..Default::default()
-                }
-            })
-            .collect()
+    let mut records = if record {
+        new_records(venv, &label_of)
     } else {
         Vec::new()
     };

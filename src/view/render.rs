@@ -28,10 +28,10 @@ pub fn render_frame(
             c.triangle(p(0), p(1), p(2), color);
         }
     }
-    let phase = if scene.phase.get(f).is_some_and(|&p| p > 0.5) {
-        "test"
-    } else {
-        "grasp"
+    let phase = match scene.phase.get(f).map(|p| p.round() as i64) {
+        Some(1) => "test",
+        Some(2) => "motion",
+        _ => "grasp",
     };
     let caption = format!("step {f} t {:.2}s {phase}", f as f64 * CONTROL_DT);
     let scale = (width / 200).max(1);

@@ -60,7 +60,7 @@ pub struct EpisodeScene {
     pub frames: usize,
     /// Per frame: contact links touching the object.
     pub touching: Vec<Vec<bool>>,
-    /// Per frame: 0 grasp phase, 1 test/motion phase.
+    /// Per frame: 0 grasp phase, 1 test phase, 2 motion phase (as recorded).
     pub phase: Vec<f64>,
 }
 
@@ -169,7 +169,7 @@ impl EpisodeScene {
             contact_link: None,
         });
         // The table top slab (the simulated table is a 2 × 1 × 0.5 m box); a 1 × 1 m piece
-        // under the scene is drawn, 2 cm thick. In the test phase it is lowered out of reach.
+        // under the scene is drawn, 2 cm thick. In the test phase (1) it is lowered out of reach.
         let t = TABLE_CENTER;
         let top = t[2] + TABLE_HALF_EXTENTS[2];
         let o0 = object_poses[0].translation.vector;
@@ -181,7 +181,11 @@ impl EpisodeScene {
                 .phase
                 .iter()
                 .map(|&ph| {
-                    let z = if ph > 0.5 { top - 1.0 } else { top } - 0.01;
+                    let z = if (ph - 1.0).abs() < 0.5 {
+                        top - 1.0
+                    } else {
+                        top
+                    } - 0.01;
                     Isometry3::translation(o0.x, o0.y, z)
                 })
                 .collect(),
