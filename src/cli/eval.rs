@@ -276,25 +276,14 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let batch = a.batch.max(1);
     for first in (0..labels.len()).step_by(batch) {
         let part = &labels[first..(first + batch).min(labels.len())];
-        let mut venv = VecEnv::new(
+        let mut venv = batch_env(
             &model,
-            &cfg.sim,
-            &cfg.task,
+            &cfg,
             part,
-            1,
             data.as_deref(),
-            mesh_collision(&cfg.mesh_collision)?,
             threads,
-            cfg.seed,
+            policy.as_ref(),
         )?;
-        if let Some(p) = &policy {
-            anyhow::ensure!(
-                venv.observation_dim() == p.layout.obs_dim,
-                "policy expects {} observations, the task gives {}",
-                p.layout.obs_dim,
-                venv.observation_dim()
-            );
-        }
         let (r, rec) = grasp_stability(
             &mut venv,
             &controller,
@@ -312,8 +301,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(dir) = &a.record {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
+        create_dir(dir)?;
         for r in &records {
             r.write(&dir.join(format!("episode_{:04}.npz", r.label)))?;
             r.to_graspxl().write_npz(
@@ -325,11 +313,55 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     }
     let report = report(&results, &labels_path);
     print_table(&report);
-    if let Some(path) = a.json {
-        std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
-            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
-        eprintln!("wrote {}", path.display());
+    if let Some(path) = &a.json {
+        write_report(path, &report)?;
     }
+    Ok(())
+}
+
+/// The environments of one evaluation batch: one per label, checked against the policy's
+/// observation length.
+fn batch_env(
+    model: &HandModel,
+    cfg: &TrainConfig,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    threads: usize,
+    policy: Option<&PolicySnapshot>,
+) -> anyhow::Result<VecEnv> {
+    let venv = VecEnv::new(
+        model,
+        &cfg.sim,
+        &cfg.task,
+        labels,
+        1,
+        data,
+        mesh_collision(&cfg.mesh_collision)?,
+        threads,
+        cfg.seed,
+    )?;
+    if let Some(p) = policy {
+        anyhow::ensure!(
+            venv.observation_dim() == p.layout.obs_dim,
+            "policy expects {} observations, the task gives {}",
+            p.layout.obs_dim,
+            venv.observation_dim()
+        );
+    }
+    Ok(venv)
+}
+
+/// Creates the recording directory.
+fn create_dir(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))
+}
+
+/// Writes a report as pretty JSON.
+fn write_report(path: &Path, report: &impl serde::Serialize) -> anyhow::Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(report)? + "\n")
+        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
+    eprintln!("wrote {}", path.display());
     Ok(())
 }
 
@@ -379,6 +411,9 @@ fn run_motion(
     );
     let model = HandModel::builtin_mano();
     let controller = Controller::Policy(policy);
+    if let Some(dir) = &a.record {
+        create_dir(dir)?;
+    }
     let progress = Progress::new("episodes", episodes.len(), 0);
     let mut results = Vec::new();
     for chunk in episodes.chunks(a.batch.max(1)) {
@@ -393,23 +428,7 @@ fn run_motion(
                 )
             })
             .collect();
-        let mut venv = VecEnv::new(
-            &model,
-            &cfg.sim,
-            &cfg.task,
-            &part,
-            1,
-            data,
-            mesh_collision(&cfg.mesh_collision)?,
-            threads,
-            cfg.seed,
-        )?;
-        anyhow::ensure!(
-            venv.observation_dim() == policy.layout.obs_dim,
-            "policy expects {} observations, the task gives {}",
-            policy.layout.obs_dim,
-            venv.observation_dim()
-        );
+        let mut venv = batch_env(&model, cfg, &part, data, threads, Some(policy))?;
         let (r, records) = motion_episodes(
             &mut venv,
             &controller,
@@ -421,8 +440,6 @@ fn run_motion(
             a.record.is_some(),
         )?;
         if let Some(dir) = &a.record {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
             for (rec, res) in records.iter().zip(&r) {
                 rec.write(&dir.join(format!(
                     "episode_{:04}_target_{:03}.npz",
@@ -465,9 +482,7 @@ fn run_motion(
     }
     row("total", &MotionTotals::of(&results));
     if let Some(path) = &a.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
-            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
-        eprintln!("wrote {}", path.display());
+        write_report(path, &report)?;
     }
     Ok(())
 }
