@@ -138,3 +138,187 @@ fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
         r["per_episode"].as_array().unwrap().len()
     );
 }
+
+fn demo_env(controller: dgrasp::env::config::MotionController) -> dgrasp::env::vec_env::VecEnv {
+    use dgrasp::data::labels::LabelSet;
+    use dgrasp::data::objects::Catalogue;
+    let set = LabelSet::load_with(
+        std::path::Path::new("assets/labels/demo_labels.npz"),
+        &Catalogue::builtin(),
+    )
+    .unwrap();
+    let mut task = dgrasp::env::config::GraspTaskConfig::default();
+    task.motion.steps = 10;
+    task.motion.controller = controller;
+    dgrasp::env::vec_env::VecEnv::new(
+        &HandModel::builtin_mano(),
+        &SimConfig::default(),
+        &task,
+        &set.labels[..1],
+        1,
+        None,
+        dgrasp::data::mesh::MeshCollision::ConvexHull,
+        1,
+        1,
+    )
+    .unwrap()
+}
+
+/// Flat-RL and learned ψ: the target features are the object's remaining displacement in the
+/// initial wrist frame; in the motion phase a zero action holds the wrist where it is (no ψ
+/// bias), and the motion reward is −2·MPE − 0.25·geodesic (added to the total for Flat-RL only).
+#[test]
+fn learned_motion_controllers_see_the_target_and_get_the_motion_reward() {
+    use dgrasp::env::config::MotionController;
+    use dgrasp::env::grasp_env::TARGET_FEATURE_DIM;
+    use dgrasp::env::motion_synthesis::remaining_displacement;
+    let mut flat = demo_env(MotionController::Flat);
+    let mut psi = demo_env(MotionController::Psi);
+    assert_eq!(
+        flat.observation_dim(),
+        psi.observation_dim() + TARGET_FEATURE_DIM
+    );
+    assert_eq!(psi.motion_observation_dim(), flat.observation_dim());
+    flat.reset(false).unwrap();
+    psi.reset(false).unwrap();
+    let e = &flat.envs()[0];
+    let object = e.object_pose();
+    let target = Isometry3::from_parts(
+        Translation3::from(object.translation.vector + Vector3::new(0.1, -0.05, 0.2)),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3) * object.rotation,
+    );
+    for v in [&mut flat, &mut psi] {
+        v.set_motion_targets(&[target]).unwrap();
+    }
+    let mut obs = Vec::new();
+    flat.observe(&mut obs);
+    let features = &obs[obs.len() - TARGET_FEATURE_DIM..];
+    let init_rot = flat.envs()[0].initial_wrist().rotation;
+    let d = init_rot.inverse() * Vector3::new(0.1, -0.05, 0.2);
+    let expected = remaining_displacement(&flat.envs()[0].initial_wrist(), &object, &target);
+    for k in 0..3 {
+        assert!(
+            (features[k] as f64 - d[k]).abs() < 1e-6,
+            "{features:?} vs {d:?}"
+        );
+    }
+    for k in 0..6 {
+        assert!((features[k] as f64 - expected[k]).abs() < 1e-6);
+    }
+    let zero = vec![0.0f32; 51];
+    // Grasp phase: no motion reward.
+    let out = flat.step(&zero).unwrap();
+    assert_eq!(out.motion_rewards, vec![0.0]);
+    for v in [&mut flat, &mut psi] {
+        v.enter_motion_mode(&[target], false).unwrap();
+        v.step(&zero).unwrap();
+    }
+    let q_flat = flat.envs()[0].state().q.clone();
+    let q_psi = psi.envs()[0].state().q.clone();
+    let out_flat = flat.step(&zero).unwrap();
+    let out_psi = psi.step(&zero).unwrap();
+    // Wrist PD targets of this step: the current coordinates for Flat-RL, ψ-biased otherwise.
+    let t_flat = flat.envs()[0].world().targets();
+    let t_psi = psi.envs()[0].world().targets();
+    for k in 0..6 {
+        assert!((t_flat[k] - q_flat[k]).abs() < 1e-12, "flat target {k}");
+    }
+    assert!(
+        (0..3).any(|k| (t_psi[k] - q_psi[k]).abs() > 1e-5),
+        "ψ biases the wrist toward the target"
+    );
+    for (v, out) in [(&flat, &out_flat), (&psi, &out_psi)] {
+        let e = &v.envs()[0];
+        let o = e.object_pose();
+        let mpe = (o.translation.vector - target.translation.vector).norm();
+        let geo = o.rotation.angle_to(&target.rotation);
+        assert!((out.motion_rewards[0] - (-2.0 * mpe - 0.25 * geo)).abs() < 1e-9);
+        assert!(out.motion_rewards[0] < -0.4, "{}", out.motion_rewards[0]);
+    }
+    // The grasp reward with the reference weights, recomputed from its terms.
+    let grasp_only = |out: &dgrasp::env::vec_env::VecStep| {
+        let t = &out.terms[0];
+        2.0 * t.position + 0.1 * t.pose + t.contact + 2.0 * t.impulse
+            - t.object_velocity
+            - 0.5 * t.wrist_linear_velocity
+            - 0.5 * t.wrist_angular_velocity
+    };
+    let flat_total = grasp_only(&out_flat) + out_flat.motion_rewards[0];
+    assert!((out_flat.rewards[0] - flat_total).abs() < 1e-9);
+    assert!((out_psi.rewards[0] - grasp_only(&out_psi)).abs() < 1e-9);
+}
+
+/// `train-motion` with the learned ψ: the wrist policy (6 actions, φ + target features) is
+/// trained beside the frozen grasp policy, written as `motion_policy.json`, resumed, and used by
+/// `eval --task motion`.
+#[test]
+fn train_motion_learned_psi_writes_a_wrist_policy_that_eval_uses() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("learned");
+    let run_s = run.to_str().unwrap();
+    let args = |iterations: &'static str| {
+        [
+            "train-motion",
+            "--from",
+            "assets/pretrained/demo",
+            "--object",
+            "102",
+            "--envs-per-label",
+            "1",
+            "--iterations",
+            iterations,
+            "--set",
+            "task.motion.steps=5",
+            "--set",
+            "task.motion.controller=learned",
+            "--set",
+            "checkpoint_every=1",
+            "--out",
+            run_s,
+        ]
+    };
+    dgrasp_ok(args("1"));
+    let read = |p: std::path::PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let wrist = read(run.join("motion_policy.json"));
+    assert_eq!(wrist["layout"]["obs_dim"], 285);
+    assert_eq!(wrist["layout"]["act_dim"], 6);
+    let grasp = read(run.join("policy.json"));
+    let demo = read("assets/pretrained/demo/policy.json".into());
+    assert_eq!(
+        grasp["params"], demo["params"],
+        "the grasp policy stays frozen"
+    );
+    dgrasp_ok(["train-motion", "--resume", run_s, "--iterations", "2"]);
+    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 3, "{metrics}");
+    let json = tmp.path().join("m.json");
+    dgrasp_ok([
+        "eval",
+        "--task",
+        "motion",
+        "--motion-steps",
+        "5",
+        "--object",
+        "102",
+        "--policy",
+        run_s,
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let r = read(json);
+    assert!(r["total"]["mpe_m"].as_f64().unwrap() > 0.0);
+    // Without a grasp policy the variant cannot start.
+    let out = cli_run::dgrasp([
+        "train-motion",
+        "--set",
+        "task.motion.controller=learned",
+        "--iterations",
+        "1",
+        "--out",
+        tmp.path().join("none").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--from"));
+}

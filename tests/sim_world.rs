@@ -294,3 +294,57 @@ fn non_finite_inputs_are_refused_with_the_coordinate() {
         ));
     }
 }
+
+/// The contact settings reach the solver: a box sunk 4 mm into the table is pushed out with
+/// rapier's defaults and stays sunk when no corrective velocity is allowed; a config written
+/// before the settings existed reads as rapier's defaults.
+#[test]
+fn contact_settings_control_how_penetration_is_resolved() {
+    let model = HandModel::builtin_mano();
+    let spec = ObjectSpec {
+        geometry: ObjectGeometry::Box {
+            size: [0.05, 0.05, 0.05],
+        },
+        mass: 0.2,
+        inertia: ObjectInertia::Identity,
+    };
+    let depth_after = |contact: ContactSolverConfig| {
+        let mut w = HandWorld::new(
+            &model,
+            SimConfig {
+                contact,
+                ..SimConfig::default()
+            },
+        )
+        .unwrap();
+        w.set_object(Some(&spec));
+        let sunk = ObjectState::at_rest([0.5, 0.0, TABLE_TOP_Z + 0.021], [1.0, 0.0, 0.0, 0.0]);
+        w.reset(
+            &palm_up_base(),
+            &HandState {
+                q: vec![0.0; 51],
+                qd: vec![0.0; 51],
+            },
+            Some(&sunk),
+        )
+        .unwrap();
+        for _ in 0..10 {
+            w.step_control().unwrap();
+        }
+        TABLE_TOP_Z + 0.025 - w.object_state().unwrap().position[2]
+    };
+    let pushed_out = depth_after(ContactSolverConfig::default());
+    let kept = depth_after(ContactSolverConfig {
+        max_corrective_velocity: 0.0,
+        ..ContactSolverConfig::default()
+    });
+    assert!(pushed_out < 1e-3, "default: {pushed_out} m deep");
+    assert!(kept > 3e-3, "no correction: {kept} m deep");
+
+    let mut old = serde_json::to_value(SimConfig::default()).unwrap();
+    old.as_object_mut().unwrap().remove("contact");
+    let parsed: SimConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(parsed.contact, ContactSolverConfig::default());
+    assert!((parsed.contact.max_corrective_velocity - 3.0).abs() < 1e-6);
+    assert!((parsed.contact.allowed_penetration - 0.005).abs() < 1e-6);
+}

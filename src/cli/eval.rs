@@ -4,10 +4,13 @@
 //! `successful_labels`; `per_label`).
 
 use crate::cli::progress::Progress;
-use crate::cli::train_grasp::{load_labels_indexed, mesh_collision, TrainConfig, DEMO_LABELS};
+use crate::cli::train_grasp::{
+    load_labels_indexed, mesh_collision, TrainConfig, DEMO_LABELS, MOTION_POLICY_FILE,
+};
 use crate::data::labels::GraspLabel;
 use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
+use crate::env::config::MotionController;
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
 use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
@@ -411,6 +414,17 @@ fn run_motion(
     );
     let model = HandModel::builtin_mano();
     let controller = Controller::Policy(policy);
+    let wrist_policy: Option<PolicySnapshot> =
+        if cfg.task.motion.controller == MotionController::Learned {
+            let dir = if a.policy.is_dir() {
+                a.policy.clone()
+            } else {
+                a.policy.parent().unwrap_or(Path::new(".")).to_path_buf()
+            };
+            Some(read_json(&dir.join(MOTION_POLICY_FILE))?)
+        } else {
+            None
+        };
     if let Some(dir) = &a.record {
         create_dir(dir)?;
     }
@@ -432,6 +446,7 @@ fn run_motion(
         let (r, records) = motion_episodes(
             &mut venv,
             &controller,
+            wrist_policy.as_ref(),
             &poses,
             a.motion_steps,
             a.static_grasp,

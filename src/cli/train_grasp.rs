@@ -6,7 +6,7 @@ use crate::cli::tensorboard::EventWriter;
 use crate::data::labels::{GraspLabel, LabelSet};
 use crate::data::mesh::MeshCollision;
 use crate::data::objects::Catalogue;
-use crate::env::config::GraspTaskConfig;
+use crate::env::config::{GraspTaskConfig, MotionController};
 use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::GraspTestTotals;
 use crate::eval::runner::{grasp_stability, Controller};
@@ -22,6 +22,10 @@ use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// File in a learned-ψ run dir holding the wrist (motion) policy; its `policy.json` is the
+/// frozen grasp policy it was trained with.
+pub const MOTION_POLICY_FILE: &str = "motion_policy.json";
 
 /// Built-in demo labels (the README's main job trains and evaluates on them).
 pub const DEMO_LABELS: &str = "assets/labels/demo_labels.npz";
@@ -232,21 +236,26 @@ struct IterationMetrics {
     update_s: f64,
     nan_resets: usize,
     test_success: f64,
+    /// Mean object position error to the motion target at the episode's end (m; NaN without
+    /// a motion phase).
+    motion_mpe_m: f64,
+    /// Mean geodesic orientation error to the motion target at the episode's end (rad).
+    motion_geodesic_rad: f64,
 }
 
 /// Runs `dgrasp train-grasp`.
 pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
-    train(args, &[])
+    train(args, "train-grasp", &[])
 }
 
 /// Runs `dgrasp train-motion`: `train-grasp` with the motion phase on (240 steps after the
 /// grasp phase toward targets sampled in the easy ranges, unless `--set task.motion.…` says
 /// otherwise), usually continuing a grasp policy given by `--from`.
 pub fn run_motion(args: TrainGraspArgs) -> anyhow::Result<()> {
-    train(args, &["task.motion.steps=240"])
+    train(args, "train-motion", &["task.motion.steps=240"])
 }
 
-fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
+fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result<()> {
     let (run_dir, cfg, inputs) = if let Some(dir) = &args.resume {
         let cfg: TrainConfig = read_json(&dir.join("config.json"))?;
         let inputs: RunInputs = read_json(&dir.join("run.json"))?;
@@ -321,9 +330,43 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
         threads,
         cfg.seed,
     )?;
-    let obs_dim = venv.observation_dim();
     let n_envs = venv.len();
     let steps = cfg.task.episode_steps();
+    // Learned ψ: the learner is the wrist policy (6 actions); the grasp policy given by
+    // `--from` stays frozen and is kept in the run dir as its `policy.json`.
+    let learned_psi = cfg.task.motion.controller == MotionController::Learned;
+    let (obs_dim, act_dim) = if learned_psi {
+        anyhow::ensure!(
+            cfg.task.motion.steps > 0,
+            "task.motion.controller = learned needs a motion phase (task.motion.steps > 0)"
+        );
+        (venv.motion_observation_dim(), 6)
+    } else {
+        (venv.observation_dim(), 51)
+    };
+    let frozen_grasp = if learned_psi {
+        let path = if args.resume.is_some() {
+            run_dir.clone()
+        } else {
+            args.from.clone().ok_or_else(|| {
+                anyhow::anyhow!(
+                    "task.motion.controller = learned: give the grasp policy with --from"
+                )
+            })?
+        };
+        let (p, _) = crate::cli::eval::load_policy(&path)?;
+        anyhow::ensure!(
+            p.layout.obs_dim == venv.observation_dim(),
+            "{}: the grasp policy observes {} values, this task {}",
+            path.display(),
+            p.layout.obs_dim,
+            venv.observation_dim()
+        );
+        write_json_atomic(&run_dir.join("policy.json"), &p)?;
+        Some(p)
+    } else {
+        None
+    };
 
     // Fresh or resumed learner.
     let latest = run_dir.join("checkpoints/latest.json");
@@ -347,9 +390,9 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
         )
     } else {
         let mut rng = Rng::new(cfg.seed);
-        let mut learner = LearnerState::new(obs_dim, 51, &cfg.ppo, &mut rng);
+        let mut learner = LearnerState::new(obs_dim, act_dim, &cfg.ppo, &mut rng);
         let mut norm = cfg.obs_normalization.then(|| ObsNormalizer::new(obs_dim));
-        if let Some(from) = &args.from {
+        if let (Some(from), false) = (&args.from, learned_psi) {
             let (p, _) = crate::cli::eval::load_policy(from)?;
             anyhow::ensure!(
                     p.layout == learner.layout,
@@ -370,7 +413,7 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
     truncate_metrics(&metrics_path, start)?;
     let mut events = EventWriter::open(&run_dir.join("events"), start)?;
     eprintln!(
-        "train-grasp: {} labels × {} = {n_envs} envs, {steps} steps/episode, {threads} threads, run dir {}",
+        "{command}: {} labels × {} = {n_envs} envs, {steps} steps/episode, {threads} threads, run dir {}",
         labels.len(),
         cfg.envs_per_label,
         run_dir.display()
@@ -389,17 +432,54 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
             ..Default::default()
         };
         let nan_before = venv.nan_resets;
+        // Flat-RL and learned ψ observe the target from the first step: sample it up front.
+        let mut targets = None;
+        if cfg.task.motion.steps > 0 && cfg.task.motion.controller != MotionController::Psi {
+            let t = sample_motion_targets(&venv, &cfg.task.motion, &mut rng);
+            venv.set_motion_targets(&t)?;
+            targets = Some(t);
+        }
+        let mut motion_obs = Vec::new();
         for step in 0..steps {
             venv.observe(&mut obs);
-            if let Some(n) = &mut normalizer {
-                n.update(&obs);
-                n.apply(&mut obs);
-            }
-            let actions = rollout.act(&learner, &obs, &mut rng, false);
+            let motion_phase = step >= cfg.task.grasp_steps;
+            let (actions, learner_obs) = match &frozen_grasp {
+                // Learned ψ: the frozen grasp policy acts (its mean) throughout; in the motion
+                // phase the learner's 6 actions replace its wrist actions.
+                Some(grasp) => {
+                    let mut a = grasp.act_mean(&obs, n_envs);
+                    if motion_phase {
+                        venv.observe_motion(&mut motion_obs);
+                        if let Some(n) = &mut normalizer {
+                            n.update(&motion_obs);
+                            n.apply(&mut motion_obs);
+                        }
+                        let wrist = rollout.act(&learner, &motion_obs, &mut rng, false);
+                        for (row, w) in a.chunks_mut(51).zip(wrist.chunks(6)) {
+                            row[..6].copy_from_slice(w);
+                        }
+                    }
+                    (a, motion_phase)
+                }
+                None => {
+                    if let Some(n) = &mut normalizer {
+                        n.update(&obs);
+                        n.apply(&mut obs);
+                    }
+                    (rollout.act(&learner, &obs, &mut rng, false), true)
+                }
+            };
             let out = venv.step(&actions)?;
-            rollout.record(&out.rewards, &out.dones);
-            for t in &out.terms {
-                m.mean_reward += t.total;
+            if learner_obs {
+                let rewards = if frozen_grasp.is_some() {
+                    &out.motion_rewards
+                } else {
+                    &out.rewards
+                };
+                rollout.record(rewards, &out.dones);
+            }
+            for (t, mr) in out.terms.iter().zip(&out.motion_rewards) {
+                m.mean_reward += if frozen_grasp.is_some() { *mr } else { t.total };
                 m.position += t.position;
                 m.pose += t.pose;
                 m.contact += t.contact;
@@ -412,12 +492,33 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
                 m.contact_ratio_end_of_grasp =
                     out.terms.iter().map(|t| t.contact).sum::<f64>() / n_envs as f64;
                 if cfg.task.motion.steps > 0 {
-                    let targets = sample_motion_targets(&venv, &cfg.task.motion, &mut rng);
-                    venv.enter_motion_mode(&targets, cfg.task.motion.freeze_fingers)?;
+                    let t = match targets.take() {
+                        Some(t) => t,
+                        None => sample_motion_targets(&venv, &cfg.task.motion, &mut rng),
+                    };
+                    venv.enter_motion_mode(&t, cfg.task.motion.freeze_fingers)?;
                 }
             }
         }
-        venv.observe(&mut obs);
+        (m.motion_mpe_m, m.motion_geodesic_rad) = if cfg.task.motion.steps > 0 {
+            let errors: Vec<(f64, f64)> = venv
+                .envs()
+                .iter()
+                .map(|e| crate::eval::motion::pose_error(&e.object_pose(), &e.motion_target()))
+                .collect();
+            let n = errors.len().max(1) as f64;
+            (
+                errors.iter().map(|e| e.0).sum::<f64>() / n,
+                errors.iter().map(|e| e.1).sum::<f64>() / n,
+            )
+        } else {
+            (f64::NAN, f64::NAN)
+        };
+        if frozen_grasp.is_some() {
+            venv.observe_motion(&mut obs);
+        } else {
+            venv.observe(&mut obs);
+        }
         if let Some(n) = &normalizer {
             n.apply(&mut obs);
         }
@@ -457,7 +558,9 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
             normalizer: normalizer.clone(),
         };
         m.test_success = f64::NAN;
-        if start == cfg.iterations || (cfg.eval_every > 0 && start % cfg.eval_every == 0) {
+        let grasp_test_due =
+            start == cfg.iterations || (cfg.eval_every > 0 && start % cfg.eval_every == 0);
+        if grasp_test_due && frozen_grasp.is_none() {
             let results = grasp_stability(
                 &mut venv,
                 &Controller::Policy(&policy),
@@ -485,7 +588,12 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
                 &ck,
             )?;
             write_json_atomic(&latest, &ck)?;
-            write_json_atomic(&run_dir.join("policy.json"), &policy)?;
+            let policy_file = if learned_psi {
+                MOTION_POLICY_FILE
+            } else {
+                "policy.json"
+            };
+            write_json_atomic(&run_dir.join(policy_file), &policy)?;
         }
         let line = format!(
             "reward {:.4} contact {:.3} impulse {:.3} std {:.3} lr {:.2e} kl {:.4} {:.0} steps/s{}",
@@ -502,6 +610,14 @@ fn train(args: TrainGraspArgs, preset: &[&str]) -> anyhow::Result<()> {
                 format!(" test success {:.3}", m.test_success)
             },
         );
+        let line = if m.motion_mpe_m.is_nan() {
+            line
+        } else {
+            format!(
+                "{line} MPE {:.3} m geodesic {:.3} rad",
+                m.motion_mpe_m, m.motion_geodesic_rad
+            )
+        };
         progress.report(start, &line);
     }
     Ok(())

@@ -109,7 +109,31 @@ pub struct MotionPhaseConfig {
     pub angle_max: f64,
     /// Fingers frozen by PD during the motion phase ("static grasp").
     pub freeze_fingers: bool,
+    /// What drives the wrist in the motion phase (paper table 3 variants).
+    #[serde(default)]
+    pub controller: MotionController,
 }
+
+/// What drives the wrist toward the object's target in the motion phase.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionController {
+    /// ψ, the reference's closed-loop wrist bias ("ours").
+    #[default]
+    Psi,
+    /// A second policy on the 6 wrist coordinates, trained with the motion reward while the
+    /// grasp policy stays frozen ("ours + learned policy").
+    Learned,
+    /// No hierarchy: the grasp policy itself moves the wrist, sees the target in its
+    /// observation and gets the motion reward added ("Flat-RL").
+    Flat,
+}
+
+/// Weights of the motion reward `−position · MPE − orientation · geodesic` (paper table 3's
+/// learned variants: 2.0 and 0.25).
+pub const MOTION_REWARD_POSITION: f64 = 2.0;
+/// See [`MOTION_REWARD_POSITION`].
+pub const MOTION_REWARD_ORIENTATION: f64 = 0.25;
 
 impl Default for MotionPhaseConfig {
     /// Off; ranges of the reference's easy targets (x, y ±0.2 m, z 0…0.3 m, angles 0…0.5 rad).
@@ -121,6 +145,7 @@ impl Default for MotionPhaseConfig {
             angle_min: 0.0,
             angle_max: 0.5,
             freeze_fingers: false,
+            controller: MotionController::Psi,
         }
     }
 }

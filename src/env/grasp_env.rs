@@ -3,10 +3,12 @@
 //! evaluation's test mode (table lowered, wrist frozen and stiffened).
 
 use crate::data::labels::GraspLabel;
-use crate::env::config::GraspTaskConfig;
+use crate::env::config::{
+    GraspTaskConfig, MotionController, MOTION_REWARD_ORIENTATION, MOTION_REWARD_POSITION,
+};
 use crate::env::features::{TaskState, FEATURE_DIM, RAW_STATE_DIM};
 use crate::env::goal::GraspGoal;
-use crate::env::motion_synthesis::wrist_targets;
+use crate::env::motion_synthesis::{remaining_displacement, wrist_targets};
 use crate::env::reward::{keypoint_weights, RewardTerms};
 use crate::env::wrist_guidance::guided_translation_bias;
 use crate::sim::object::ObjectSpec;
@@ -38,7 +40,13 @@ pub struct StepOutcome {
     pub reward: RewardTerms,
     /// The simulation became non-finite: the episode was reset (the caller counts it).
     pub reset_after_nan: bool,
+    /// The motion reward `−2·MPE − 0.25·geodesic` toward the motion target after this step
+    /// (0 outside the motion phase); with the Flat-RL controller it is also in `reward.total`.
+    pub motion_reward: f64,
 }
+
+/// Length of the target features appended for the learned motion controllers.
+pub const TARGET_FEATURE_DIM: usize = 6;
 
 /// One environment: a world bound to one label.
 pub struct GraspEnv {
@@ -58,7 +66,8 @@ pub struct GraspEnv {
     step: usize,
     /// Fixed PD targets (GT+PD): actions are ignored while set.
     hold: Option<Vec<f64>>,
-    /// The object's target pose in the motion phase (world).
+    /// The object's target pose in the motion phase (world; the label's object grasp pose
+    /// until one is set).
     motion_target: Isometry3<f64>,
     /// Control steps since the motion phase began (ψ's ramp counter k).
     motion_step: usize,
@@ -155,6 +164,7 @@ impl GraspEnv {
         self.hold = hold.then(|| q.clone());
         self.action_mean = q;
         self.phase = Phase::Grasp;
+        self.motion_target = pose_isometry(self.label.object_grasp_pose);
         self.motion_step = 0;
         self.frozen_fingers = None;
         self.step = 0;
@@ -172,8 +182,18 @@ impl GraspEnv {
         );
     }
 
-    /// Length of the observation vector.
+    /// Length of the observation vector (with the target features for Flat-RL).
     pub fn observation_dim(&self) -> usize {
+        let flat = self.config.motion.controller == MotionController::Flat;
+        self.base_observation_dim() + if flat { TARGET_FEATURE_DIM } else { 0 }
+    }
+
+    /// Length of the learned motion controller's observation: φ and the target features.
+    pub fn motion_observation_dim(&self) -> usize {
+        self.base_observation_dim() + TARGET_FEATURE_DIM
+    }
+
+    fn base_observation_dim(&self) -> usize {
         if self.config.ablations.no_feature_layer {
             RAW_STATE_DIM
         } else {
@@ -181,14 +201,46 @@ impl GraspEnv {
         }
     }
 
-    /// Writes the observation (φ, or the raw state in the ablation) into `out`.
+    /// Writes the observation (φ, or the raw state in the ablation; for Flat-RL followed by the
+    /// target features) into `out`.
     pub fn observe(&self, out: &mut Vec<f32>) {
+        self.observe_base(out);
+        if self.config.motion.controller == MotionController::Flat {
+            self.push_target_features(out);
+        }
+    }
+
+    /// Writes the learned motion controller's observation: φ, then the object's remaining
+    /// displacement to its target in the initial wrist frame (m, then Euler XYZ rad).
+    pub fn observe_motion(&self, out: &mut Vec<f32>) {
+        self.observe_base(out);
+        self.push_target_features(out);
+    }
+
+    fn observe_base(&self, out: &mut Vec<f32>) {
         if self.config.ablations.no_feature_layer {
             self.state.raw_state(&self.goal, out);
         } else {
             self.state
                 .features(&self.goal, !self.config.ablations.no_goal_space, out);
         }
+    }
+
+    fn push_target_features(&self, out: &mut Vec<f32>) {
+        let d = remaining_displacement(
+            &self.initial_wrist,
+            &self.object_pose(),
+            &self.motion_target,
+        );
+        out.extend(d.iter().map(|&x| x as f32));
+    }
+
+    /// `−2·MPE − 0.25·geodesic` of the current object pose against the motion target.
+    fn motion_reward(&self) -> f64 {
+        let o = self.object_pose();
+        let mpe = (o.translation.vector - self.motion_target.translation.vector).norm();
+        let geodesic = o.rotation.angle_to(&self.motion_target.rotation);
+        -MOTION_REWARD_POSITION * mpe - MOTION_REWARD_ORIENTATION * geodesic
     }
 
     /// Applies one action (51, residual, in units of the action scale) for one control step.
@@ -224,12 +276,21 @@ impl GraspEnv {
         };
         let mut reward =
             RewardTerms::compute(&self.state, &self.goal, &weights, &self.keypoint_weights);
+        let motion_reward = if self.phase == Phase::Motion {
+            self.motion_reward()
+        } else {
+            0.0
+        };
+        if self.config.motion.controller == MotionController::Flat {
+            reward.total += motion_reward;
+        }
         if let Some(min) = self.config.reward_clip_min {
             reward.total = reward.total.max(min);
         }
         Ok(StepOutcome {
             reward,
             reset_after_nan,
+            motion_reward,
         })
     }
 
@@ -253,7 +314,14 @@ impl GraspEnv {
             );
             mean[..3].copy_from_slice(b.as_slice());
         }
-        if self.phase == Phase::Motion {
+        let mut std = std::borrow::Cow::Borrowed(&self.action_std);
+        let controller = self.config.motion.controller;
+        if self.phase == Phase::Motion && controller != MotionController::Psi {
+            // A policy moves the wrist: residuals on the current wrist coordinates at the
+            // unguided scale.
+            std.to_mut()[..6].fill(self.config.unguided_wrist_action_std);
+        }
+        if self.phase == Phase::Motion && controller == MotionController::Psi {
             let psi = wrist_targets(
                 self.motion_step,
                 &self.state.q[..6],
@@ -266,7 +334,7 @@ impl GraspEnv {
         let mut t: Vec<f64> = mean
             .iter()
             .zip(action)
-            .zip(&self.action_std)
+            .zip(std.iter())
             .map(|((m, a), s)| m + *a as f64 * s)
             .collect();
         if self.phase == Phase::Test {
@@ -308,9 +376,16 @@ impl GraspEnv {
         self.frozen_fingers = freeze_fingers.then(|| self.state.q.clone());
     }
 
-    /// The object's target pose of the motion phase (world; identity before one is set).
+    /// The object's target pose of the motion phase (world; the label's object grasp pose
+    /// before one is set).
     pub fn motion_target(&self) -> Isometry3<f64> {
         self.motion_target
+    }
+
+    /// Sets the object's target pose (world) ahead of the motion phase, so that controllers
+    /// that observe it see it from the first step; a reset clears it.
+    pub fn set_motion_target(&mut self, target: Isometry3<f64>) {
+        self.motion_target = target;
     }
 
     /// The object's current pose (world).
@@ -361,4 +436,12 @@ impl GraspEnv {
     pub fn config(&self) -> &GraspTaskConfig {
         &self.config
     }
+}
+
+/// A label pose as an isometry (world).
+fn pose_isometry(p: crate::data::labels::Pose7) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(p.position[0], p.position[1], p.position[2]),
+        quat_from_wxyz(p.quaternion),
+    )
 }

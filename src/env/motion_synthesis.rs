@@ -16,12 +16,10 @@ pub const TRANSLATION_RAMP: f64 = 0.001;
 /// Ramp of the rotation bias per motion step (the reference's 0.0005·k, capped at 1).
 pub const ROTATION_RAMP: f64 = 0.0005;
 
-/// The six wrist PD targets after `k` motion steps: current wrist coordinates `wrist_q`
-/// (initial-wrist frame: 3 translations, 3 Euler angles) plus the object's remaining
-/// displacement from `object` to `target` (world poses), expressed in the initial wrist frame.
-pub fn wrist_targets(
-    k: usize,
-    wrist_q: &[f64],
+/// The object's remaining displacement from `object` to `target` (world poses), in the initial
+/// wrist frame: translation (m), then the Euler XYZ angles of R_target·R_currentᵀ (rad). ψ's
+/// bias before the ramp, and the target features of the learned motion controllers.
+pub fn remaining_displacement(
     initial_wrist: &Isometry3<f64>,
     object: &Isometry3<f64>,
     target: &Isometry3<f64>,
@@ -31,18 +29,25 @@ pub fn wrist_targets(
     let r_target = init_rot.transpose() * target.rotation.to_rotation_matrix().into_inner();
     let r_now = init_rot.transpose() * object.rotation.to_rotation_matrix().into_inner();
     let rel = matrix_to_euler_xyz(&(r_target * r_now.transpose()));
+    [d.x, d.y, d.z, rel[0], rel[1], rel[2]]
+}
+
+/// The six wrist PD targets after `k` motion steps: current wrist coordinates `wrist_q`
+/// (initial-wrist frame: 3 translations, 3 Euler angles) plus the ramped
+/// [`remaining_displacement`].
+pub fn wrist_targets(
+    k: usize,
+    wrist_q: &[f64],
+    initial_wrist: &Isometry3<f64>,
+    object: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+) -> [f64; 6] {
+    let d = remaining_displacement(initial_wrist, object, target);
     let (ft, fr) = (
         (TRANSLATION_RAMP * k as f64).min(1.0),
         (ROTATION_RAMP * k as f64).min(1.0),
     );
-    [
-        wrist_q[0] + ft * d.x,
-        wrist_q[1] + ft * d.y,
-        wrist_q[2] + ft * d.z,
-        wrist_q[3] + fr * rel[0],
-        wrist_q[4] + fr * rel[1],
-        wrist_q[5] + fr * rel[2],
-    ]
+    std::array::from_fn(|i| wrist_q[i] + if i < 3 { ft } else { fr } * d[i])
 }
 
 #[cfg(test)]

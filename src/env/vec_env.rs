@@ -31,6 +31,8 @@ pub struct VecStep {
     pub dones: Vec<bool>,
     /// Per environment: the reward terms.
     pub terms: Vec<RewardTerms>,
+    /// Per environment: the motion reward (0 outside the motion phase).
+    pub motion_rewards: Vec<f64>,
 }
 
 impl VecEnv {
@@ -93,6 +95,11 @@ impl VecEnv {
         self.envs.first().map_or(0, |e| e.observation_dim())
     }
 
+    /// Observation length of the learned motion controller.
+    pub fn motion_observation_dim(&self) -> usize {
+        self.envs.first().map_or(0, |e| e.motion_observation_dim())
+    }
+
     /// The environments.
     pub fn envs(&self) -> &[GraspEnv] {
         &self.envs
@@ -135,17 +142,47 @@ impl VecEnv {
 
     /// Writes all observations, row-major (N × observation_dim).
     pub fn observe(&self, out: &mut Vec<f32>) {
-        let dim = self.observation_dim();
+        self.observe_rows(self.observation_dim(), out, GraspEnv::observe);
+    }
+
+    /// Writes the learned motion controller's observations, row-major.
+    pub fn observe_motion(&self, out: &mut Vec<f32>) {
+        self.observe_rows(self.motion_observation_dim(), out, GraspEnv::observe_motion);
+    }
+
+    fn observe_rows(
+        &self,
+        dim: usize,
+        out: &mut Vec<f32>,
+        write: impl Fn(&GraspEnv, &mut Vec<f32>) + Sync,
+    ) {
         out.resize(self.envs.len() * dim, 0.0);
         let envs = &self.envs;
         self.pool.install(|| {
             out.par_chunks_mut(dim)
                 .zip(envs.par_iter())
                 .for_each_init(Vec::new, |buf, (row, e)| {
-                    e.observe(buf);
+                    write(e, buf);
                     row.copy_from_slice(buf);
                 })
         });
+    }
+
+    /// Sets environment i's object target pose to `targets[i]` ahead of the motion phase.
+    pub fn set_motion_targets(
+        &mut self,
+        targets: &[nalgebra::Isometry3<f64>],
+    ) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            targets.len() == self.envs.len(),
+            "{} motion targets for {} environments",
+            targets.len(),
+            self.envs.len()
+        );
+        for (e, t) in self.envs.iter_mut().zip(targets) {
+            e.set_motion_target(*t);
+        }
+        Ok(())
     }
 
     /// Steps every environment with its action row (N × 51).
@@ -163,6 +200,7 @@ impl VecEnv {
             out.rewards.push(o.reward.total);
             out.dones.push(o.reset_after_nan);
             out.terms.push(o.reward);
+            out.motion_rewards.push(o.motion_reward);
         }
         Ok(out)
     }
@@ -181,12 +219,7 @@ impl VecEnv {
         targets: &[nalgebra::Isometry3<f64>],
         freeze_fingers: bool,
     ) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            targets.len() == self.envs.len(),
-            "{} motion targets for {} environments",
-            targets.len(),
-            self.envs.len()
-        );
+        self.set_motion_targets(targets)?;
         for (e, t) in self.envs.iter_mut().zip(targets) {
             e.enter_motion_mode(*t, freeze_fingers);
         }

@@ -5,6 +5,7 @@
 use crate::env::vec_env::VecEnv;
 use crate::eval::recording::EpisodeRecord;
 use crate::eval::runner::{new_records, record_step, Controller};
+use crate::rl::checkpoint::PolicySnapshot;
 use nalgebra::Isometry3;
 
 /// Outcome of one (label, target) episode.
@@ -64,11 +65,15 @@ pub fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f6
 /// Runs the grasp phase (policy acting, deterministic), then `motion_steps` of motion toward
 /// `targets[i]` for environment i; `label_of(i)` and `target_of(i)` name the label and target.
 /// With `freeze_fingers` the fingers are held by PD at their pose at the switch ("static
-/// grasp"). With `record`, every control step of every episode is recorded.
+/// grasp"). With `wrist_policy` (learned ψ), that policy's 6 actions replace the controller's
+/// wrist actions in the motion phase. The targets are set before the grasp phase, so
+/// controllers that observe them (Flat-RL) see them from the first step. With `record`, every
+/// control step of every episode is recorded.
 #[allow(clippy::too_many_arguments)]
 pub fn motion_episodes(
     venv: &mut VecEnv,
     controller: &Controller,
+    wrist_policy: Option<&PolicySnapshot>,
     targets: &[Isometry3<f64>],
     motion_steps: usize,
     freeze_fingers: bool,
@@ -78,6 +83,7 @@ pub fn motion_episodes(
 ) -> anyhow::Result<(Vec<MotionResult>, Vec<EpisodeRecord>)> {
     let n = venv.len();
     venv.reset(false)?;
+    venv.set_motion_targets(targets)?;
     let mut records = if record {
         new_records(venv, &label_of)
     } else {
@@ -85,6 +91,7 @@ pub fn motion_episodes(
     };
     let grasp_steps = venv.envs().first().map_or(0, |e| e.config().grasp_steps);
     let mut obs = Vec::new();
+    let mut motion_obs = Vec::new();
     for k in 0..grasp_steps + motion_steps {
         if record {
             record_step(venv, &mut records);
@@ -93,7 +100,14 @@ pub fn motion_episodes(
             venv.enter_motion_mode(targets, freeze_fingers)?;
         }
         venv.observe(&mut obs);
-        let a = controller.act(&obs, n);
+        let mut a = controller.act(&obs, n);
+        if let (Some(wrist), true) = (wrist_policy, k >= grasp_steps) {
+            venv.observe_motion(&mut motion_obs);
+            let w = wrist.act_mean(&motion_obs, n);
+            for (row, w) in a.chunks_mut(51).zip(w.chunks(6)) {
+                row[..6].copy_from_slice(w);
+            }
+        }
         venv.step(&a)?;
     }
     if record {

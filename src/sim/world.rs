@@ -77,6 +77,39 @@ pub struct SimConfig {
     pub gravity: f64,
     /// A contact point counts as touching when its signed distance is at most this (m).
     pub touch_distance: f64,
+    /// Contact constraint settings of the solver.
+    #[serde(default)]
+    pub contact: ContactSolverConfig,
+}
+
+/// How rapier's contact constraints treat penetration (its defaults, in m and m/s, unless set).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct ContactSolverConfig {
+    /// Penetration depth left uncorrected (m; rapier default 0.005).
+    pub allowed_penetration: f64,
+    /// Largest velocity with which penetration is pushed out (m/s; rapier default 3).
+    pub max_corrective_velocity: f64,
+    /// Natural frequency of the contact spring that resolves penetration between moving bodies
+    /// (Hz; rapier 30; contacts with the fixed table keep rapier's 60 Hz).
+    pub natural_frequency: f64,
+    /// Damping ratio of that spring (rapier default 10).
+    pub damping_ratio: f64,
+    /// Distance at which speculative contacts are generated (m; rapier default 0.02).
+    pub prediction_distance: f64,
+}
+
+impl Default for ContactSolverConfig {
+    fn default() -> Self {
+        let p = IntegrationParameters::default();
+        Self {
+            allowed_penetration: p.normalized_allowed_linear_error as f64,
+            max_corrective_velocity: p.normalized_max_corrective_velocity as f64,
+            natural_frequency: p.contact_softness.natural_frequency as f64,
+            damping_ratio: p.contact_softness.damping_ratio as f64,
+            prediction_distance: p.normalized_prediction_distance as f64,
+        }
+    }
 }
 
 impl Default for SimConfig {
@@ -117,6 +150,7 @@ impl SimConfig {
             object_inertia: ObjectInertia::Identity,
             gravity: 9.81,
             touch_distance: 1e-3,
+            contact: ContactSolverConfig::default(),
         }
     }
 }
@@ -998,6 +1032,12 @@ fn apply_params(params: &mut IntegrationParameters, config: &SimConfig) {
     params.num_internal_pgs_iterations = config.internal_pgs_iterations;
     // Recycled contacts misreport impulses across gaps (measured): always recompute.
     params.contact_recycling = false;
+    let c = &config.contact;
+    params.normalized_allowed_linear_error = c.allowed_penetration as f32;
+    params.normalized_max_corrective_velocity = c.max_corrective_velocity as f32;
+    params.contact_softness.natural_frequency = c.natural_frequency as f32;
+    params.contact_softness.damping_ratio = c.damping_ratio as f32;
+    params.normalized_prediction_distance = c.prediction_distance as f32;
 }
 
 fn check_vector(what: &'static str, v: &[f64], n: usize) -> Result<(), SimError> {
