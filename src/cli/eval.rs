@@ -478,6 +478,7 @@ fn run_motion(
         "targets": targets_path.display().to_string(),
         "motion_steps": a.motion_steps,
         "static_grasp": a.static_grasp,
+        "controller": cfg.task.motion.controller,
         "total": MotionTotals::of(&results),
         "per_object": by_object.iter().map(|(k, v)| (k.to_string(), MotionTotals::of(v))).collect::<BTreeMap<_, _>>(),
         "per_episode": results,

@@ -120,14 +120,15 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
-    /// The fast articulation: split wrist/finger multibodies with ball joints, dt 5 ms × 6
-    /// substeps (control step 0.03 s), one solver iteration with 32 internal PGS passes (they
-    /// keep the finger welds tight without rebuilding mass matrices; `docs/sim-design.md`).
+    /// The fast articulation: split wrist/finger multibodies with ball joints at the
+    /// reference's physics step, dt 2.22 ms × 13 substeps (the reference's 0.03 s control step
+    /// holds 13 whole steps, 28.9 ms), one solver iteration with 32 internal PGS passes (they
+    /// keep the finger welds tight without rebuilding mass matrices). At this step GT+PD holds
+    /// the labels as often as the paper reports; at 5 ms × 6 (2.2× faster) markedly fewer
+    /// (`docs/sim-design.md`).
     pub fn fast() -> Self {
         Self {
             articulation: ArticulationKind::Fast,
-            dt: 0.005,
-            substeps: 6,
             internal_pgs_iterations: 32,
             ..Self::reference()
         }
