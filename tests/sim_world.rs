@@ -228,24 +228,7 @@ fn contacts_report_palm_touching_and_table_contact() {
         assert!(!c.object_touches_table);
 
         // A box resting on the table touches it, and the distant hand touches nothing.
-        let spec = ObjectSpec {
-            geometry: ObjectGeometry::Box {
-                size: [0.05, 0.05, 0.05],
-            },
-            mass: 0.2,
-            inertia: ObjectInertia::Identity,
-        };
-        w.set_object(Some(&spec));
-        let obj = ObjectState::at_rest([0.5, 0.0, TABLE_TOP_Z + 0.025], [1.0, 0.0, 0.0, 0.0]);
-        w.reset(
-            &palm_up_base(),
-            &HandState {
-                q: vec![0.0; 51],
-                qd: vec![0.0; 51],
-            },
-            Some(&obj),
-        )
-        .unwrap();
+        reset_with_box_on_table(&mut w, 0.0);
         for _ in 0..5 {
             w.step_control().unwrap();
         }
@@ -295,12 +278,9 @@ fn non_finite_inputs_are_refused_with_the_coordinate() {
     }
 }
 
-/// The contact settings reach the solver: a box sunk 4 mm into the table is pushed out with
-/// rapier's defaults and stays sunk when no corrective velocity is allowed; a config written
-/// before the settings existed reads as rapier's defaults.
-#[test]
-fn contact_settings_control_how_penetration_is_resolved() {
-    let model = HandModel::builtin_mano();
+/// Resets `w` with the hand away (palm up, coordinates 0) and a 0.2 kg, 5 cm box at rest on
+/// the table at x 0.5 m, sunk `depth` (m) into it.
+fn reset_with_box_on_table(w: &mut HandWorld, depth: f64) {
     let spec = ObjectSpec {
         geometry: ObjectGeometry::Box {
             size: [0.05, 0.05, 0.05],
@@ -308,6 +288,26 @@ fn contact_settings_control_how_penetration_is_resolved() {
         mass: 0.2,
         inertia: ObjectInertia::Identity,
     };
+    w.set_object(Some(&spec));
+    let z = TABLE_TOP_Z + 0.025 - depth;
+    let obj = ObjectState::at_rest([0.5, 0.0, z], [1.0, 0.0, 0.0, 0.0]);
+    w.reset(
+        &palm_up_base(),
+        &HandState {
+            q: vec![0.0; 51],
+            qd: vec![0.0; 51],
+        },
+        Some(&obj),
+    )
+    .unwrap();
+}
+
+/// The contact settings reach the solver: a box sunk 4 mm into the table is pushed out with
+/// rapier's defaults and stays sunk when no corrective velocity is allowed; a config written
+/// before the settings existed reads as rapier's defaults.
+#[test]
+fn contact_settings_control_how_penetration_is_resolved() {
+    let model = HandModel::builtin_mano();
     let depth_after = |contact: ContactSolverConfig| {
         let mut w = HandWorld::new(
             &model,
@@ -317,17 +317,7 @@ fn contact_settings_control_how_penetration_is_resolved() {
             },
         )
         .unwrap();
-        w.set_object(Some(&spec));
-        let sunk = ObjectState::at_rest([0.5, 0.0, TABLE_TOP_Z + 0.021], [1.0, 0.0, 0.0, 0.0]);
-        w.reset(
-            &palm_up_base(),
-            &HandState {
-                q: vec![0.0; 51],
-                qd: vec![0.0; 51],
-            },
-            Some(&sunk),
-        )
-        .unwrap();
+        reset_with_box_on_table(&mut w, 0.004);
         for _ in 0..10 {
             w.step_control().unwrap();
         }

@@ -471,7 +471,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
             };
             let out = venv.step(&actions)?;
             if learner_obs {
-                let rewards = if frozen_grasp.is_some() {
+                let rewards = if learned_psi {
                     &out.motion_rewards
                 } else {
                     &out.rewards
@@ -479,7 +479,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
                 rollout.record(rewards, &out.dones);
             }
             for (t, mr) in out.terms.iter().zip(&out.motion_rewards) {
-                m.mean_reward += if frozen_grasp.is_some() { *mr } else { t.total };
+                m.mean_reward += if learned_psi { *mr } else { t.total };
                 m.position += t.position;
                 m.pose += t.pose;
                 m.contact += t.contact;
@@ -514,7 +514,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         } else {
             (f64::NAN, f64::NAN)
         };
-        if frozen_grasp.is_some() {
+        if learned_psi {
             venv.observe_motion(&mut obs);
         } else {
             venv.observe(&mut obs);
@@ -560,7 +560,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         m.test_success = f64::NAN;
         let grasp_test_due =
             start == cfg.iterations || (cfg.eval_every > 0 && start % cfg.eval_every == 0);
-        if grasp_test_due && frozen_grasp.is_none() {
+        if grasp_test_due && !learned_psi {
             let results = grasp_stability(
                 &mut venv,
                 &Controller::Policy(&policy),
