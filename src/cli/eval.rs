@@ -21,7 +21,7 @@ use crate::rl::checkpoint::{read_json, PolicySnapshot};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::Isometry3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -143,19 +143,28 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
     })
 }
 
+/// The run or policy directory of `path` (a directory, or a policy/checkpoint file inside one).
+fn policy_dir(path: &Path) -> PathBuf {
+    if path.is_dir() {
+        return path.to_path_buf();
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    // A checkpoint sits in <run>/checkpoints/.
+    let dir = if dir.ends_with("checkpoints") {
+        dir.parent().unwrap_or(dir)
+    } else {
+        dir
+    };
+    dir.to_path_buf()
+}
+
 /// The policy and the settings it was trained with.
 pub fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)> {
-    let (dir, file) = if path.is_dir() {
-        (path.to_path_buf(), path.join("policy.json"))
+    let dir = policy_dir(path);
+    let file = if path.is_dir() {
+        path.join("policy.json")
     } else {
-        let dir = path.parent().unwrap_or(Path::new("."));
-        // A checkpoint sits in <run>/checkpoints/.
-        let dir = if dir.ends_with("checkpoints") {
-            dir.parent().unwrap_or(dir)
-        } else {
-            dir
-        };
-        (dir.to_path_buf(), path.to_path_buf())
+        path.to_path_buf()
     };
     let cfg: TrainConfig = read_json(&dir.join("config.json"))?;
     let value: serde_json::Value = read_json(&file)?;
@@ -416,12 +425,7 @@ fn run_motion(
     let controller = Controller::Policy(policy);
     let wrist_policy: Option<PolicySnapshot> =
         if cfg.task.motion.controller == MotionController::Learned {
-            let dir = if a.policy.is_dir() {
-                a.policy.clone()
-            } else {
-                a.policy.parent().unwrap_or(Path::new(".")).to_path_buf()
-            };
-            Some(read_json(&dir.join(MOTION_POLICY_FILE))?)
+            Some(read_json(&policy_dir(&a.policy).join(MOTION_POLICY_FILE))?)
         } else {
             None
         };
@@ -435,11 +439,9 @@ fn run_motion(
         let poses: Vec<Isometry3<f64>> = chunk
             .iter()
             .map(|&(k, t)| {
-                let p = targets[t].target_pose(&labels[k].object_grasp_pose);
-                Isometry3::from_parts(
-                    Translation3::new(p.position[0], p.position[1], p.position[2]),
-                    crate::sim::rotation::quat_from_wxyz(p.quaternion),
-                )
+                targets[t]
+                    .target_pose(&labels[k].object_grasp_pose)
+                    .isometry()
             })
             .collect();
         let mut venv = batch_env(&model, cfg, &part, data, threads, Some(policy))?;

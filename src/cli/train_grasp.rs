@@ -168,11 +168,7 @@ fn sample_motion_targets(
                 displacement: std::array::from_fn(|k| u(m.position_min[k], m.position_max[k])),
                 rotation_euler_xyz: std::array::from_fn(|_| u(m.angle_min, m.angle_max)),
             };
-            let p = t.target_pose(&e.label().object_grasp_pose);
-            nalgebra::Isometry3::from_parts(
-                nalgebra::Translation3::new(p.position[0], p.position[1], p.position[2]),
-                crate::sim::rotation::quat_from_wxyz(p.quaternion),
-            )
+            t.target_pose(&e.label().object_grasp_pose).isometry()
         })
         .collect()
 }
@@ -455,9 +451,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
                             n.apply(&mut motion_obs);
                         }
                         let wrist = rollout.act(&learner, &motion_obs, &mut rng, false);
-                        for (row, w) in a.chunks_mut(51).zip(wrist.chunks(6)) {
-                            row[..6].copy_from_slice(w);
-                        }
+                        crate::env::vec_env::replace_wrist_actions(&mut a, &wrist);
                     }
                     (a, motion_phase)
                 }

@@ -28,6 +28,15 @@ impl Pose7 {
             quaternion: [r[3], r[4], r[5], r[6]],
         }
     }
+
+    /// The pose as an isometry (world frame).
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        let [x, y, z] = self.position;
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(x, y, z),
+            crate::sim::rotation::quat_from_wxyz(self.quaternion),
+        )
+    }
 }
 
 /// The object a label refers to.

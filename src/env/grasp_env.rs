@@ -164,7 +164,7 @@ impl GraspEnv {
         self.hold = hold.then(|| q.clone());
         self.action_mean = q;
         self.phase = Phase::Grasp;
-        self.motion_target = pose_isometry(self.label.object_grasp_pose);
+        self.motion_target = self.label.object_grasp_pose.isometry();
         self.motion_step = 0;
         self.frozen_fingers = None;
         self.step = 0;
@@ -436,12 +436,4 @@ impl GraspEnv {
     pub fn config(&self) -> &GraspTaskConfig {
         &self.config
     }
-}
-
-/// A label pose as an isometry (world).
-fn pose_isometry(p: crate::data::labels::Pose7) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(p.position[0], p.position[1], p.position[2]),
-        quat_from_wxyz(p.quaternion),
-    )
 }

@@ -13,6 +13,14 @@ use crate::sim::world::{HandWorld, SimConfig, SimError};
 use rayon::prelude::*;
 use std::path::Path;
 
+/// Overwrites the 6 wrist actions of every row of `actions` (N × 51) with the rows of `wrist`
+/// (N × 6): a wrist controller (learned ψ) acting beside the grasp policy.
+pub fn replace_wrist_actions(actions: &mut [f32], wrist: &[f32]) {
+    for (row, w) in actions.chunks_mut(51).zip(wrist.chunks(6)) {
+        row[..6].copy_from_slice(w);
+    }
+}
+
 /// The vectorised environments.
 pub struct VecEnv {
     envs: Vec<GraspEnv>,

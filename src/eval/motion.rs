@@ -103,10 +103,7 @@ pub fn motion_episodes(
         let mut a = controller.act(&obs, n);
         if let (Some(wrist), true) = (wrist_policy, k >= grasp_steps) {
             venv.observe_motion(&mut motion_obs);
-            let w = wrist.act_mean(&motion_obs, n);
-            for (row, w) in a.chunks_mut(51).zip(w.chunks(6)) {
-                row[..6].copy_from_slice(w);
-            }
+            crate::env::vec_env::replace_wrist_actions(&mut a, &wrist.act_mean(&motion_obs, n));
         }
         venv.step(&a)?;
     }
