@@ -6,7 +6,7 @@ use crate::sim::hand_model::HandModel;
 use crate::sim::world::SimConfig;
 use anyhow::Context;
 use clap::Subcommand;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Benchmark subcommands.
@@ -43,16 +43,64 @@ pub enum BenchCommand {
         /// Repetitions (median reported).
         #[arg(long, default_value_t = 3)]
         rounds: usize,
+        /// Also time the same update in PyTorch with this Python interpreter (it needs `torch`
+        /// and `numpy`; the script is `benches/ppo_update_torch.py`) and report burn / PyTorch.
+        #[arg(long)]
+        torch_python: Option<PathBuf>,
     },
 }
 
-/// Time of one PPO update on a synthetic rollout of the reference's batch shape.
-fn bench_ppo(envs: usize, steps: usize, obs_dim: usize, rounds: usize) -> anyhow::Result<()> {
+/// The PyTorch side of `bench ppo --torch-python`.
+const TORCH_PPO_SCRIPT: &str = include_str!("../../benches/ppo_update_torch.py");
+
+/// Median seconds of one PyTorch PPO update of the same shape, run by `python`.
+fn torch_ppo_median(
+    python: &Path,
+    envs: usize,
+    steps: usize,
+    rounds: usize,
+) -> anyhow::Result<f64> {
+    let script =
+        std::env::temp_dir().join(format!("dgrasp_ppo_update_torch_{}.py", std::process::id()));
+    std::fs::write(&script, TORCH_PPO_SCRIPT)
+        .with_context(|| format!("writing {}", script.display()))?;
+    let out = std::process::Command::new(python)
+        .arg(&script)
+        .args(["--envs", &envs.to_string(), "--steps", &steps.to_string()])
+        .args(["--rounds", &rounds.to_string()])
+        .output()
+        .with_context(|| format!("running {}", python.display()));
+    let _ = std::fs::remove_file(&script);
+    let out = out?;
+    anyhow::ensure!(
+        out.status.success(),
+        "{} {}: {}",
+        python.display(),
+        script.display(),
+        String::from_utf8_lossy(&out.stderr).trim_end()
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .with_context(|| format!("reading the JSON printed by {}", python.display()))?;
+    println!("pytorch: {report}");
+    report["median_s"]
+        .as_f64()
+        .context("the PyTorch report has no number `median_s`")
+}
+
+/// Time of one PPO update on a synthetic rollout of the reference's batch shape, and optionally
+/// the same update in PyTorch with the burn / PyTorch ratio.
+fn bench_ppo(
+    envs: usize,
+    steps: usize,
+    obs_dim: usize,
+    rounds: usize,
+    torch_python: Option<&Path>,
+) -> anyhow::Result<()> {
     use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
     use crate::rl::random::Rng;
     let cfg = PpoConfig::default();
     let mut rng = Rng::new(1);
-    let mut learner = LearnerState::new(obs_dim, 51, &cfg, &mut rng);
+    let learner = LearnerState::new(obs_dim, 51, &cfg, &mut rng);
     let std = crate::rl::policy::action_std(&learner.params, &learner.layout).to_vec();
     let mut rollout = Rollout::new(envs, std);
     let t = Instant::now();
@@ -70,7 +118,6 @@ fn bench_ppo(envs: usize, steps: usize, obs_dim: usize, rounds: usize) -> anyhow
         update(&mut l, &rollout, &vec![0.0; envs], &cfg, &mut rng);
         times.push(t.elapsed().as_secs_f64());
     }
-    learner.learning_rate = cfg.learning_rate;
     times.sort_by(f64::total_cmp);
     println!(
         "ppo update, {envs} envs × {steps} steps ({} transitions, obs {obs_dim}), {} epochs × {} minibatches: median {:.3} s (min {:.3}, max {:.3}); acting {:.1} µs per env step",
@@ -82,6 +129,14 @@ fn bench_ppo(envs: usize, steps: usize, obs_dim: usize, rounds: usize) -> anyhow
         times[times.len() - 1],
         act_s / (envs * steps) as f64 * 1e6
     );
+    if let Some(python) = torch_python {
+        let burn_s = times[times.len() / 2];
+        let torch_s = torch_ppo_median(python, envs, steps, rounds)?;
+        println!(
+            "burn {burn_s:.3} s / PyTorch {torch_s:.3} s = {:.2}× (same machine, same run)",
+            burn_s / torch_s
+        );
+    }
     Ok(())
 }
 
@@ -92,7 +147,14 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             envs,
             steps,
             rounds,
-        } => bench_ppo(envs, steps, crate::env::features::FEATURE_DIM, rounds),
+            torch_python,
+        } => bench_ppo(
+            envs,
+            steps,
+            crate::env::features::FEATURE_DIM,
+            rounds,
+            torch_python.as_deref(),
+        ),
         BenchCommand::Sim {
             steps,
             threads,

@@ -47,6 +47,31 @@ pub struct PpoConfig {
     pub adam_eps: f64,
     /// Hidden widths of both networks.
     pub hidden: Vec<usize>,
+    /// How each epoch splits the rollout into minibatches. The reference's runner builds its PPO
+    /// with `shuffle_batch=False` (contiguous slices of the step-major rollout), which is the
+    /// default here; configs written before this setting existed were trained shuffled, so a
+    /// config without it reads as `shuffled`.
+    #[serde(default = "MinibatchOrder::shuffled")]
+    pub minibatch_order: MinibatchOrder,
+}
+
+/// Order of the transitions an update epoch splits into minibatches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MinibatchOrder {
+    /// Contiguous slices of the rollout in recording order (step-major: minibatch k holds the
+    /// k-th quarter of the steps of every environment), as the reference's
+    /// `mini_batch_generator_inorder`.
+    InOrder,
+    /// A fresh random permutation every epoch, as the reference's `mini_batch_generator_shuffle`
+    /// (`BatchSampler(SubsetRandomSampler, drop_last=True)`).
+    Shuffled,
+}
+
+impl MinibatchOrder {
+    fn shuffled() -> Self {
+        Self::Shuffled
+    }
 }
 
 impl Default for PpoConfig {
@@ -68,6 +93,7 @@ impl Default for PpoConfig {
             adam_betas: [0.9, 0.999],
             adam_eps: 1e-8,
             hidden: vec![128, 128],
+            minibatch_order: MinibatchOrder::InOrder,
         }
     }
 }
@@ -286,8 +312,11 @@ pub fn update(
     let mut stats = UpdateStats::default();
     let mut count = 0.0;
     for _ in 0..cfg.epochs {
-        let order = rng.permutation(total);
-        // Like the reference's BatchSampler(drop_last=True).
+        let order: Vec<usize> = match cfg.minibatch_order {
+            MinibatchOrder::InOrder => (0..total).collect(),
+            MinibatchOrder::Shuffled => rng.permutation(total),
+        };
+        // Both reference generators drop a last incomplete minibatch.
         for idx in order.chunks_exact(mb_size) {
             let gather = |src: &[f32], w: usize| {
                 let mut out = Vec::with_capacity(idx.len() * w);
@@ -649,5 +678,49 @@ mod gradient_tests {
         assert_eq!(action_std(&l.params, &l.layout), &[0.2]);
         assert!((stats.mean_std - 0.2).abs() < 1e-6);
         assert_eq!(l.adam.t, 1);
+    }
+
+    #[test]
+    fn in_order_minibatches_ignore_the_rng_and_shuffled_ones_follow_it() {
+        let run = |order: MinibatchOrder, seed: u64| {
+            let cfg = PpoConfig {
+                hidden: vec![4],
+                minibatches: 2,
+                epochs: 2,
+                minibatch_order: order,
+                ..PpoConfig::default()
+            };
+            let mut rng = Rng::new(7);
+            let mut l = LearnerState::new(2, 1, &cfg, &mut rng);
+            let mut r = Rollout::new(2, action_std(&l.params, &l.layout).to_vec());
+            for step in 0..4 {
+                let x = step as f32 * 0.1;
+                r.act(&l, &[x, 0.2, -0.3, x], &mut rng, false);
+                r.record(&[step as f64, -1.0], &[false, false]);
+            }
+            update(&mut l, &r, &[0.0, 0.0], &cfg, &mut Rng::new(seed));
+            l.params
+        };
+        assert_eq!(
+            run(MinibatchOrder::InOrder, 1),
+            run(MinibatchOrder::InOrder, 2)
+        );
+        assert_ne!(
+            run(MinibatchOrder::Shuffled, 1),
+            run(MinibatchOrder::Shuffled, 2)
+        );
+        assert_ne!(
+            run(MinibatchOrder::InOrder, 1),
+            run(MinibatchOrder::Shuffled, 1)
+        );
+    }
+
+    #[test]
+    fn configs_without_a_minibatch_order_read_as_shuffled_and_new_ones_are_in_order() {
+        let mut json = serde_json::to_value(PpoConfig::default()).unwrap();
+        assert_eq!(json["minibatch_order"], "in_order");
+        json.as_object_mut().unwrap().remove("minibatch_order");
+        let old: PpoConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(old.minibatch_order, MinibatchOrder::Shuffled);
     }
 }

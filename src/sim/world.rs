@@ -102,12 +102,15 @@ pub struct ContactSolverConfig {
 impl Default for ContactSolverConfig {
     fn default() -> Self {
         let p = IntegrationParameters::default();
+        // rapier's f32 values as the decimals they are written as (0.005, not 0.00499999988…),
+        // so configs read cleanly; converting back to f32 gives rapier's value exactly.
+        let decimal = |x: f32| -> f64 { x.to_string().parse().expect("f32 display parses") };
         Self {
-            allowed_penetration: p.normalized_allowed_linear_error as f64,
-            max_corrective_velocity: p.normalized_max_corrective_velocity as f64,
-            natural_frequency: p.contact_softness.natural_frequency as f64,
-            damping_ratio: p.contact_softness.damping_ratio as f64,
-            prediction_distance: p.normalized_prediction_distance as f64,
+            allowed_penetration: decimal(p.normalized_allowed_linear_error),
+            max_corrective_velocity: decimal(p.normalized_max_corrective_velocity),
+            natural_frequency: decimal(p.contact_softness.natural_frequency),
+            damping_ratio: decimal(p.contact_softness.damping_ratio),
+            prediction_distance: decimal(p.normalized_prediction_distance),
         }
     }
 }
