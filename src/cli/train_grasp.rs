@@ -664,3 +664,18 @@ fn append_metrics(path: &Path, m: &IterationMetrics) -> anyhow::Result<()> {
     writeln!(f, "{}", row.join(","))?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::TrainConfig;
+
+    /// `configs/train-grasp.json` spells out the built-in defaults (the reference's reward
+    /// weights, PPO and simulator settings): it must stay equal to them.
+    #[test]
+    fn the_shipped_default_config_equals_the_built_in_defaults() {
+        let shipped: TrainConfig =
+            serde_json::from_str(include_str!("../../configs/train-grasp.json"))
+                .expect("configs/train-grasp.json parses as a train-grasp config");
+        assert_eq!(shipped, TrainConfig::default());
+    }
+}

@@ -77,7 +77,8 @@ pub struct SimConfig {
     pub gravity: f64,
     /// A contact point counts as touching when its signed distance is at most this (m).
     pub touch_distance: f64,
-    /// Contact constraint settings of the solver.
+    /// Contact constraint settings of the solver. A config without them reads as rapier's
+    /// defaults, which every config written before they existed was run with.
     #[serde(default)]
     pub contact: ContactSolverConfig,
 }
@@ -115,6 +116,23 @@ impl Default for ContactSolverConfig {
     }
 }
 
+impl ContactSolverConfig {
+    /// Contacts stiff enough for the hand's gram-scale finger links, the fast articulation's
+    /// default: natural frequency 100 Hz and damping ratio 5, the rest rapier's. rapier's contact
+    /// spring is mass-scaled (stiffness ≈ effective mass × (2π f)²), so at its 30 Hz a 3 g
+    /// fingertip yields ≈ 110 N/m and sinks about a centimetre per newton of grip; at 100 Hz ≈ 1,200
+    /// N/m. Measured (`docs/RESULTS.md`, session 5): GT+PD holds 0.410 of the DexYCB training labels
+    /// against 0.274 with rapier's values (peak of a sweep over 30–1,000 Hz), and grasp policies
+    /// learn to hold (tomato can 0.05 → ≥ 0.67 in 40 iterations), which they do not with rapier's.
+    pub fn grasp() -> Self {
+        Self {
+            natural_frequency: 100.0,
+            damping_ratio: 5.0,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for SimConfig {
     /// The fast articulation ([`SimConfig::fast`]).
     fn default() -> Self {
@@ -126,13 +144,15 @@ impl SimConfig {
     /// The fast articulation: split wrist/finger multibodies with ball joints at the
     /// reference's physics step, dt 2.22 ms × 13 substeps (the reference's 0.03 s control step
     /// holds 13 whole steps, 28.9 ms), one solver iteration with 32 internal PGS passes (they
-    /// keep the finger welds tight without rebuilding mass matrices). At this step GT+PD holds
-    /// the labels as often as the paper reports; at 5 ms × 6 (2.2× faster) markedly fewer
-    /// (`docs/sim-design.md`).
+    /// keep the finger welds tight without rebuilding mass matrices), and the stiffer finger
+    /// contacts of [`ContactSolverConfig::grasp`]. At this step with rapier's contact settings
+    /// GT+PD holds the labels about as often as the paper reports, at 5 ms × 6 (2.2× faster)
+    /// markedly fewer, with the stiffer contacts more (`docs/sim-design.md`).
     pub fn fast() -> Self {
         Self {
             articulation: ArticulationKind::Fast,
             internal_pgs_iterations: 32,
+            contact: ContactSolverConfig::grasp(),
             ..Self::reference()
         }
     }
