@@ -9,13 +9,20 @@ use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::kinematics::Kinematics;
 use dgrasp::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
 use dgrasp::sim::scenarios::{palm_up_base, reset_palm_hold};
-use dgrasp::sim::world::{HandWorld, SimConfig};
+use dgrasp::sim::world::{ContactSolverConfig, HandWorld, SimConfig};
 use std::path::Path;
 
 #[test]
 fn contact_ratio_of_a_box_resting_on_the_palm() {
     let model = HandModel::builtin_mano();
-    let mut w = HandWorld::new(&model, SimConfig::default()).unwrap();
+    // Staged with rapier's softer contact spring, under which the box settles onto the thumb's
+    // proximal link as well as the palm (with the default stiffer finger contacts it rests on
+    // the palm alone).
+    let config = SimConfig {
+        contact: ContactSolverConfig::default(),
+        ..SimConfig::default()
+    };
+    let mut w = HandWorld::new(&model, config).unwrap();
     reset_palm_hold(&mut w, 0.2).unwrap();
     w.set_targets(&vec![0.0; 51]).unwrap();
     for _ in 0..5 {
