@@ -58,6 +58,7 @@ fn torch_ppo_median(
     python: &Path,
     envs: usize,
     steps: usize,
+    obs_dim: usize,
     rounds: usize,
 ) -> anyhow::Result<f64> {
     let script =
@@ -67,7 +68,12 @@ fn torch_ppo_median(
     let out = std::process::Command::new(python)
         .arg(&script)
         .args(["--envs", &envs.to_string(), "--steps", &steps.to_string()])
-        .args(["--rounds", &rounds.to_string()])
+        .args([
+            "--obs",
+            &obs_dim.to_string(),
+            "--rounds",
+            &rounds.to_string(),
+        ])
         .output()
         .with_context(|| format!("running {}", python.display()));
     let _ = std::fs::remove_file(&script);
@@ -131,7 +137,7 @@ fn bench_ppo(
     );
     if let Some(python) = torch_python {
         let burn_s = times[times.len() / 2];
-        let torch_s = torch_ppo_median(python, envs, steps, rounds)?;
+        let torch_s = torch_ppo_median(python, envs, steps, obs_dim, rounds)?;
         println!(
             "burn {burn_s:.3} s / PyTorch {torch_s:.3} s = {:.2}× (same machine, same run)",
             burn_s / torch_s
