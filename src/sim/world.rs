@@ -123,7 +123,8 @@ impl ContactSolverConfig {
     /// fingertip yields ≈ 110 N/m and sinks about a centimetre per newton of grip; at 100 Hz ≈ 1,200
     /// N/m. Measured (`docs/RESULTS.md`, session 5): GT+PD holds 0.410 of the DexYCB training labels
     /// against 0.274 with rapier's values (peak of a sweep over 30–1,000 Hz), and grasp policies
-    /// learn to hold (tomato can 0.05 → ≥ 0.67 in 40 iterations), which they do not with rapier's.
+    /// learn to hold (tomato can 0.048 → 0.857 of its training labels in 90 iterations), which
+    /// they do not with rapier's.
     pub fn grasp() -> Self {
         Self {
             natural_frequency: 100.0,
