@@ -159,3 +159,121 @@ fn bad_set_keys_are_named() {
         "{err}"
     );
 }
+
+/// `dgrasp train-grasp --resume DIR` with `extra` options, run from `cwd`.
+fn resume_in(cwd: &Path, dir: &Path, extra: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_dgrasp"))
+        .current_dir(cwd)
+        .args(["train-grasp", "--iterations", "3", "--threads", "1"])
+        .args(extra)
+        .arg("--resume")
+        .arg(dir)
+        .output()
+        .expect("run dgrasp")
+}
+
+#[test]
+fn resume_refuses_conflicting_options_and_falls_back_past_a_damaged_latest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let straight = tmp.path().join("straight");
+    let split = tmp.path().join("split");
+    train(&straight, &["--iterations", "3"]);
+    train(&split, &["--iterations", "2"]);
+    let config_before = std::fs::read(split.join("config.json")).unwrap();
+
+    // Options that would change the run are refused, naming them; the run dir is untouched.
+    for extra in [
+        &["--set", "ppo.learning_rate=0.1"][..],
+        &["--seed", "7"],
+        &["--envs-per-label", "2"],
+    ] {
+        let out = resume_in(Path::new("."), &split, extra);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(extra[0]) && err.contains("--resume"), "{err}");
+    }
+    assert_eq!(
+        std::fs::read(split.join("config.json")).unwrap(),
+        config_before
+    );
+
+    // A damaged latest.json: the newest valid iter_*.json is used, from another working
+    // directory (the run stored absolute label paths), and the result is the straight run's.
+    std::fs::write(split.join("checkpoints/latest.json"), b"{ truncated").unwrap();
+    let out = resume_in(tmp.path(), &split, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("iter_00002.json"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(straight.join("policy.json")).unwrap(),
+        std::fs::read_to_string(split.join("policy.json")).unwrap()
+    );
+
+    // No usable checkpoint at all: an error, not a fresh run over the old files.
+    for entry in std::fs::read_dir(split.join("checkpoints")).unwrap() {
+        std::fs::write(entry.unwrap().path(), b"not json").unwrap();
+    }
+    let metrics_before = std::fs::read(split.join("metrics.csv")).unwrap();
+    let out = resume_in(Path::new("."), &split, &[]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no usable checkpoint"), "{err}");
+    assert_eq!(
+        std::fs::read(split.join("metrics.csv")).unwrap(),
+        metrics_before
+    );
+}
+
+#[test]
+fn physical_settings_out_of_range_are_refused_naming_the_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (set, key) in [
+        ("sim.dt=-1", "sim.dt"),
+        ("sim.dt=0", "sim.dt"),
+        ("sim.substeps=0", "sim.substeps"),
+        ("sim.friction=-0.5", "sim.friction"),
+        (
+            "sim.contact.natural_frequency=0",
+            "sim.contact.natural_frequency",
+        ),
+        ("ppo.minibatches=0", "ppo.minibatches"),
+        ("task.finger_action_std=-1", "task.finger_action_std"),
+    ] {
+        let out_dir = tmp.path().join("never");
+        let train = dgrasp([
+            std::ffi::OsString::from("train-grasp"),
+            "--set".into(),
+            set.into(),
+            "--out".into(),
+            out_dir.clone().into(),
+        ]);
+        let eval = dgrasp(["eval", "--policy", "gt-pd", "--set", set]);
+        for (command, out) in [("train-grasp", train), ("eval", eval)] {
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(1), "{command} --set {set}: {err}");
+            assert!(err.contains(key), "{command} --set {set}: {err}");
+        }
+        assert!(!out_dir.exists(), "{set}: the run dir was created");
+    }
+    // An unknown key inside a nested section of a config file.
+    let cfg = tmp.path().join("config.json");
+    let mut value: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/configs/train-grasp.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    value["sim"]["dtt"] = serde_json::json!(0.002);
+    std::fs::write(&cfg, value.to_string()).unwrap();
+    let out = dgrasp([
+        std::ffi::OsString::from("train-grasp"),
+        "--config".into(),
+        cfg.into(),
+        "--out".into(),
+        tmp.path().join("never").into(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("dtt"));
+}

@@ -197,3 +197,51 @@ fn the_command_exits_zero_on_reference_files_and_one_on_a_bad_file() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stdout).contains("bad.npz: archive"));
 }
+
+#[test]
+fn eval_and_train_refuse_a_label_that_labels_check_refuses() {
+    // A box label (id 101, kind 1) with a negative mass in row 1, and one with a NaN pose.
+    let dir = tempfile::tempdir().unwrap();
+    let exe = env!("CARGO_BIN_EXE_dgrasp");
+    for (field, col, value, expected) in [
+        ("obj_w_stacked", 0, -0.2, "object mass"),
+        ("final_obj_pos", 2, f64::NAN, "object grasp pose"),
+    ] {
+        let mut f = clean_arrays(2, 101.0, 1.0);
+        let a = f.arrays.get_mut(field).unwrap();
+        let width = a.data.len() / 2;
+        a.data[width + col] = value;
+        let p = dir.path().join(format!("{field}.npz"));
+        f.write_npz(&p, &["obj_type_stacked", "label_object_id"])
+            .unwrap();
+        let run = dir.path().join("run");
+        let eval: Vec<std::ffi::OsString> = vec![
+            "eval".into(),
+            "--policy".into(),
+            "gt-pd".into(),
+            "--labels".into(),
+            p.clone().into(),
+        ];
+        let train: Vec<std::ffi::OsString> = vec![
+            "train-grasp".into(),
+            "--iterations".into(),
+            "1".into(),
+            "--labels".into(),
+            p.clone().into(),
+            "--out".into(),
+            run.clone().into(),
+        ];
+        for args in [eval, train] {
+            let out = std::process::Command::new(exe)
+                .args(&args)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+            assert!(
+                err.contains("row 1") && err.contains(expected),
+                "{args:?} {field}: {err}"
+            );
+        }
+    }
+}

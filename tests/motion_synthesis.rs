@@ -121,12 +121,13 @@ fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
         "--record",
         tmp.path().join("rec").to_str().unwrap(),
     ]);
-    // The recorded episode: initial state + 60 grasp + 10 motion steps, phases 0 then 2.
+    // The recorded episode: initial state + 61 grasp steps (the reference's motion runner
+    // switches when step > 60) + 10 motion steps, phases 0 then 2.
     let episode = tmp.path().join("rec").join("episode_0000_target_000.npz");
     let rec = dgrasp::eval::recording::EpisodeRecord::read(&episode).unwrap();
-    assert_eq!(rec.len(), 71);
-    assert!(rec.phase[..61].iter().all(|&p| p == 0.0));
-    assert!(rec.phase[61..].iter().all(|&p| p == 2.0));
+    assert_eq!(rec.len(), 72);
+    assert!(rec.phase[..62].iter().all(|&p| p == 0.0));
+    assert!(rec.phase[62..].iter().all(|&p| p == 2.0));
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let total = &r["total"];
@@ -294,10 +295,28 @@ fn train_motion_learned_psi_writes_a_wrist_policy_that_eval_uses() {
     let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     assert_eq!(metrics.lines().count(), 3, "{metrics}");
     let json = tmp.path().join("m.json");
+    // Targets of its own, so that the test needs no reference data.
+    let targets = tmp.path().join("targets.npz");
+    let mut f = dgrasp::data::arrays::ArrayFile::default();
+    for (name, data) in [
+        ("target_pos", vec![0.0, 0.0, 0.1, 0.05, 0.0, 0.1]),
+        ("ang_noise", vec![0.0, 0.0, 0.2, 0.1, 0.0, 0.0]),
+    ] {
+        f.arrays.insert(
+            name.into(),
+            dgrasp::data::arrays::Array {
+                shape: vec![2, 3],
+                data,
+            },
+        );
+    }
+    f.write_npz(&targets, &[]).unwrap();
     dgrasp_ok([
         "eval",
         "--task",
         "motion",
+        "--targets",
+        targets.to_str().unwrap(),
         "--motion-steps",
         "5",
         "--object",

@@ -235,12 +235,20 @@ fn contacts_report_palm_touching_and_table_contact() {
         assert!(w.contacts().object_touches_table);
         assert!(w.contacts().touching.iter().all(|t| !t));
 
-        // Lowering the table lets the object fall away.
+        // Lowering the table lets the object fall away (no contact while it falls), onto the
+        // lowered box, whose top is at 0.25 m as in the reference's test: touching it again.
         w.set_table_lowered(true);
-        for _ in 0..10 {
+        let mut fell_free = false;
+        for _ in 0..40 {
             w.step_control().unwrap();
+            fell_free |= !w.contacts().object_touches_table;
         }
-        assert!(w.object_state().unwrap().position[2] < TABLE_TOP_Z - 0.1);
+        let lowered_top = LOWERED_TABLE_CENTER_Z + TABLE_HALF_EXTENTS[2];
+        assert!((lowered_top - 0.25).abs() < 1e-12);
+        let z = w.object_state().unwrap().position[2];
+        assert!(fell_free);
+        assert!((z - (lowered_top + 0.025)).abs() < 0.005, "resting at {z}");
+        assert!(w.contacts().object_touches_table);
     }
 }
 

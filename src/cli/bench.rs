@@ -107,8 +107,7 @@ fn bench_ppo(
     let cfg = PpoConfig::default();
     let mut rng = Rng::new(1);
     let learner = LearnerState::new(obs_dim, 51, &cfg, &mut rng);
-    let std = crate::rl::policy::action_std(&learner.params, &learner.layout).to_vec();
-    let mut rollout = Rollout::new(envs, std);
+    let mut rollout = Rollout::new(envs, cfg.sampling_std(&learner));
     let t = Instant::now();
     for _ in 0..steps {
         let obs: Vec<f32> = (0..envs * obs_dim).map(|_| rng.normal() as f32).collect();

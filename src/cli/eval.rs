@@ -1,6 +1,9 @@
-//! `dgrasp eval`: the grasp stability test of a trained policy on a label file, as a table per
-//! object and JSON (`total.success`, `total.sim_dist_mm`, `total.sim_dist_std_mm`,
-//! `total.contact_ratio`, `total.interpenetration_cm3`, `total.n_labels`; per object the same;
+//! `dgrasp eval`: the grasp stability test of a trained policy on a label file under the
+//! reference's protocol (`eval::grasp_test`), as a table per object and JSON (`protocol`,
+//! `schedule`; `total.success`, `total.sim_dist_mm`, `total.sim_dist_std_mm`,
+//! `total.contact_ratio`, `total.interpenetration_cm3` (the literature's surface-voxel measure),
+//! `total.intersection_volume_cm3`, for GT+PD also `total.label_interpenetration_cm3` and
+//! `total.label_intersection_volume_cm3` at the label pose, `total.n_labels`; per object the same;
 //! `successful_labels`; `per_label`).
 
 use crate::cli::progress::Progress;
@@ -12,7 +15,7 @@ use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
 use crate::env::config::MotionController;
 use crate::env::vec_env::VecEnv;
-use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
+use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals, StabilityProtocol, PROTOCOL};
 use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
 use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
 use crate::eval::motion::{motion_episodes, MotionResult, MotionTotals};
@@ -21,6 +24,7 @@ use crate::rl::checkpoint::{read_json, PolicySnapshot};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
+use anyhow::Context;
 use nalgebra::Isometry3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -68,8 +72,11 @@ pub struct EvalArgs {
     /// (modulo the number of targets).
     #[arg(long, default_value_t = 1)]
     targets_per_label: usize,
-    /// Control steps of the motion phase (the reference's full task is 300 steps: 60 + 240).
-    #[arg(long, default_value_t = 240)]
+    /// Control steps of the motion phase. The default is the reference's: `runner_motion.py`
+    /// (christsa/dgrasp, `env/envs/dgrasp/`) runs 60 + 135 + 50 steps and switches to ψ when
+    /// `step > 60`, i.e. 61 grasp steps and 184 ψ steps. The paper's own length is not stated in
+    /// the release; this is our reading of its code.
+    #[arg(long, default_value_t = MOTION_STEPS)]
     motion_steps: usize,
     /// Motion: freeze the fingers by PD at their pose at the end of the grasp phase ("static
     /// grasp" row of table 3) instead of letting the policy act.
@@ -90,6 +97,10 @@ pub struct EvalArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
 }
+
+/// ψ steps of the reference's motion evaluation (`runner_motion.py:182`: 60 + 135 + 50 steps,
+/// ψ from step 61).
+pub const MOTION_STEPS: usize = 184;
 
 /// The evaluation task.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -134,7 +145,7 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
         task: Task::Grasp,
         targets: "easy".into(),
         targets_per_label: 1,
-        motion_steps: 240,
+        motion_steps: MOTION_STEPS,
         static_grasp: false,
         hand_meshes: None,
         penetration_resolution_mm: 1.0,
@@ -166,7 +177,7 @@ pub fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)>
     } else {
         path.to_path_buf()
     };
-    let cfg: TrainConfig = read_json(&dir.join("config.json"))?;
+    let cfg = TrainConfig::read(&dir.join("config.json"))?;
     let value: serde_json::Value = read_json(&file)?;
     let policy = if value.get("learner").is_some() {
         let ck: crate::rl::checkpoint::Checkpoint<serde_json::Value> =
@@ -177,6 +188,9 @@ pub fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)>
         serde_json::from_value(value)
             .map_err(|e| anyhow::anyhow!("{}: not a policy: {e}", file.display()))?
     };
+    policy
+        .validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
     Ok((policy, cfg))
 }
 
@@ -189,7 +203,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         for s in &a.sets {
             crate::cli::train_grasp::apply_set(&mut value, s)?;
         }
-        (None, serde_json::from_value(value)?)
+        let cfg: TrainConfig = serde_json::from_value(value).context("--set values")?;
+        cfg.validate()?;
+        (None, cfg)
     } else {
         let (p, c) = load_policy(&a.policy)?;
         (Some(p), c)
@@ -264,19 +280,29 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         data.as_deref(),
         h,
     )?;
+    let mut protocol = StabilityProtocol::new(
+        cfg.task.grasp_steps,
+        cfg.task.trail_steps,
+        cfg.sim.dt,
+        cfg.sim.substeps,
+    )?;
+    if gt_pd {
+        protocol = protocol.with_grasp_steps(GT_PD_SETTLE_STEPS);
+    }
     eprintln!(
-        "eval: {} labels of {}, {} then test {} steps",
+        "eval ({PROTOCOL}): {} labels of {}, {} {} then test {} steps (window {})",
         labels.len(),
         labels_path.display(),
-        if gt_pd {
-            format!(
-                "{} settle {GT_PD_SETTLE_STEPS}",
-                if gt_ik { "GT+IK" } else { "GT+PD" }
-            )
+        if gt_ik {
+            "GT+IK settle"
+        } else if gt_pd {
+            "GT+PD settle"
         } else {
-            format!("grasp {}", cfg.task.grasp_steps)
+            "grasp"
         },
-        cfg.task.trail_steps
+        protocol.grasp_steps,
+        protocol.test_steps,
+        protocol.window
     );
     let controller = match &policy {
         Some(p) => Controller::Policy(p),
@@ -299,7 +325,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let (r, rec) = grasp_stability(
             &mut venv,
             &controller,
-            cfg.task.trail_steps,
+            &protocol,
             |i| file_index[first + i],
             Some(&probe),
             a.record.is_some(),
@@ -323,7 +349,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         }
         eprintln!("recorded {} episodes in {}", records.len(), dir.display());
     }
-    let report = report(&results, &labels_path);
+    let report = report(&results, &labels_path, protocol);
     print_table(&report);
     if let Some(path) = &a.json {
         write_report(path, &report)?;
@@ -417,7 +443,7 @@ fn run_motion(
         labels.len(),
         targets_path.display(),
         episodes.len(),
-        cfg.task.grasp_steps,
+        cfg.task.grasp_steps + 1,
         a.motion_steps,
         if a.static_grasp { ", static grasp" } else { "" }
     );
@@ -425,7 +451,11 @@ fn run_motion(
     let controller = Controller::Policy(policy);
     let wrist_policy: Option<PolicySnapshot> =
         if cfg.task.motion.controller == MotionController::Learned {
-            Some(read_json(&policy_dir(&a.policy).join(MOTION_POLICY_FILE))?)
+            let path = policy_dir(&a.policy).join(MOTION_POLICY_FILE);
+            let p: PolicySnapshot = read_json(&path)?;
+            p.validate()
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            Some(p)
         } else {
             None
         };
@@ -450,6 +480,8 @@ fn run_motion(
             &controller,
             wrist_policy.as_ref(),
             &poses,
+            // runner_motion.py:319 switches to ψ when `step > pre_grasp_steps`.
+            cfg.task.grasp_steps + 1,
             a.motion_steps,
             a.static_grasp,
             |i| file_index[chunk[i].0],
@@ -478,6 +510,7 @@ fn run_motion(
     let report = serde_json::json!({
         "labels": a.labels.as_ref().map_or(DEMO_LABELS.into(), |p| p.display().to_string()),
         "targets": targets_path.display().to_string(),
+        "grasp_steps": cfg.task.grasp_steps + 1,
         "motion_steps": a.motion_steps,
         "static_grasp": a.static_grasp,
         "controller": cfg.task.motion.controller,
@@ -538,6 +571,9 @@ fn correct_labels(
 /// The JSON report.
 #[derive(serde::Serialize)]
 struct Report {
+    /// The stability-test protocol ([`PROTOCOL`]) and its schedule.
+    protocol: &'static str,
+    schedule: StabilityProtocol,
     labels: String,
     total: GraspTestTotals,
     per_object: BTreeMap<u32, GraspTestTotals>,
@@ -545,12 +581,14 @@ struct Report {
     per_label: Vec<GraspTestResult>,
 }
 
-fn report(results: &[GraspTestResult], labels: &Path) -> Report {
+fn report(results: &[GraspTestResult], labels: &Path, schedule: StabilityProtocol) -> Report {
     let mut by_object: BTreeMap<u32, Vec<GraspTestResult>> = BTreeMap::new();
     for r in results {
         by_object.entry(r.object).or_default().push(r.clone());
     }
     Report {
+        protocol: PROTOCOL,
+        schedule,
         labels: labels.display().to_string(),
         total: GraspTestTotals::of(results),
         per_object: by_object
@@ -568,18 +606,19 @@ fn report(results: &[GraspTestResult], labels: &Path) -> Report {
 
 fn print_table(r: &Report) {
     println!(
-        "{:>8} {:>7} {:>9} {:>18} {:>14} {:>11}",
-        "object", "labels", "success", "SimDist mm (std)", "contact ratio", "penetr cm3"
+        "{:>8} {:>7} {:>9} {:>18} {:>14} {:>11} {:>10}",
+        "object", "labels", "success", "SimDist mm (std)", "contact ratio", "penetr cm3", "vol cm3"
     );
     let row = |name: String, t: &GraspTestTotals| {
         println!(
-            "{name:>8} {:>7} {:>9.3} {:>10.2} ({:>5.2}) {:>14.3} {:>11.2}",
+            "{name:>8} {:>7} {:>9.3} {:>10.2} ({:>5.2}) {:>14.3} {:>11.2} {:>10.2}",
             t.n_labels,
             t.success,
             t.sim_dist_mm,
             t.sim_dist_std_mm,
             t.contact_ratio,
-            t.interpenetration_cm3
+            t.interpenetration_cm3,
+            t.intersection_volume_cm3
         )
     };
     for (id, t) in &r.per_object {

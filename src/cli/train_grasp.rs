@@ -8,7 +8,7 @@ use crate::data::mesh::MeshCollision;
 use crate::data::objects::Catalogue;
 use crate::env::config::{GraspTaskConfig, MotionController};
 use crate::env::vec_env::VecEnv;
-use crate::eval::grasp_test::GraspTestTotals;
+use crate::eval::grasp_test::{GraspTestTotals, StabilityProtocol};
 use crate::eval::runner::{grasp_stability, Controller};
 use crate::rl::checkpoint::{read_json, write_json_atomic, Checkpoint, PolicySnapshot};
 use crate::rl::normalizer::ObsNormalizer;
@@ -70,6 +70,31 @@ impl Default for TrainConfig {
             mesh_collision: "hull".into(),
             seed: 1,
         }
+    }
+}
+
+impl TrainConfig {
+    /// Checks every setting (simulator, task, PPO, run) against its meaningful range, once,
+    /// where a config is built or loaded; the error names the key and what was expected.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        use crate::sim::world::check_count;
+        self.sim
+            .validate()
+            .and_then(|()| self.task.validate())
+            .and_then(|()| self.ppo.validate())
+            .and_then(|()| check_count("envs_per_label", self.envs_per_label, 1, 10_000))
+            .and_then(|()| check_count("iterations", self.iterations, 0, 10_000_000))
+            .map_err(anyhow::Error::msg)?;
+        mesh_collision(&self.mesh_collision)?;
+        Ok(())
+    }
+
+    /// Reads and validates a config file (a run dir's `config.json` or a `--config`).
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let cfg: Self = read_json(path)?;
+        cfg.validate()
+            .with_context(|| format!("{}: invalid config", path.display()))?;
+        Ok(cfg)
     }
 }
 
@@ -244,6 +269,91 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
     train(args, "train-grasp", &[])
 }
 
+/// `--resume` continues a run with its own settings: options that would change them are
+/// refused rather than ignored (`--iterations` and `--threads` may change).
+fn refuse_resume_conflicts(args: &TrainGraspArgs) -> anyhow::Result<()> {
+    let conflicts: Vec<&str> = [
+        ("--set", !args.sets.is_empty()),
+        ("--config", args.config.is_some()),
+        ("--seed", args.seed.is_some()),
+        ("--envs-per-label", args.envs_per_label.is_some()),
+        ("--labels", args.labels.is_some()),
+        ("--object", args.object.is_some()),
+        ("--data", args.data.is_some()),
+        ("--out", args.out.is_some()),
+    ]
+    .iter()
+    .filter(|(_, given)| *given)
+    .map(|(flag, _)| *flag)
+    .collect();
+    anyhow::ensure!(
+        conflicts.is_empty(),
+        "--resume continues the run with the settings in its config.json and run.json; {} would \
+         change them (only --iterations and --threads may be given with --resume)",
+        conflicts.join(", ")
+    );
+    Ok(())
+}
+
+/// The newest checkpoint of a run that reads and fits the run's networks: `latest.json`, else
+/// (missing or damaged) the highest-numbered valid `iter_*.json`. No valid checkpoint is an
+/// error naming what was tried: resuming must not start a fresh run over the old files.
+fn newest_checkpoint(
+    dir: &Path,
+    obs_dim: usize,
+    act_dim: usize,
+) -> anyhow::Result<(PathBuf, Checkpoint<Vec<Xorshift>>)> {
+    let mut candidates = vec![dir.join("latest.json")];
+    let mut numbered: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list the run's checkpoints", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("iter_") && n.ends_with(".json"))
+        })
+        .collect();
+    numbered.sort();
+    candidates.extend(numbered.into_iter().rev());
+    let mut problems = Vec::new();
+    for path in candidates {
+        if !path.exists() {
+            problems.push(format!("{}: missing", path.display()));
+            continue;
+        }
+        let ck = match read_json::<Checkpoint<Vec<Xorshift>>>(&path) {
+            Ok(ck) => ck,
+            Err(e) => {
+                problems.push(format!("{e:#}"));
+                continue;
+            }
+        };
+        let layout = &ck.learner.layout;
+        if layout.obs_dim != obs_dim || layout.act_dim != act_dim {
+            problems.push(format!(
+                "{}: its networks take {} observations and give {} actions, this run {obs_dim} and {act_dim}",
+                path.display(),
+                layout.obs_dim,
+                layout.act_dim
+            ));
+            continue;
+        }
+        if let Err(e) = ck.learner.validate() {
+            problems.push(format!("{}: {e}", path.display()));
+            continue;
+        }
+        if path.file_name().is_some_and(|n| n != "latest.json") {
+            eprintln!("resume: {} (latest.json was not usable)", path.display());
+        }
+        return Ok((path, ck));
+    }
+    anyhow::bail!(
+        "--resume: no usable checkpoint in {} ({}); start a new run with --out instead",
+        dir.display(),
+        problems.join("; ")
+    )
+}
+
 /// Runs `dgrasp train-motion`: `train-grasp` with the motion phase on (240 steps after the
 /// grasp phase toward targets sampled in the easy ranges, unless `--set task.motion.…` says
 /// otherwise), usually continuing a grasp policy given by `--from`.
@@ -253,9 +363,9 @@ pub fn run_motion(args: TrainGraspArgs) -> anyhow::Result<()> {
 
 fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result<()> {
     let (run_dir, cfg, inputs) = if let Some(dir) = &args.resume {
-        let cfg: TrainConfig = read_json(&dir.join("config.json"))?;
+        refuse_resume_conflicts(&args)?;
+        let mut cfg = TrainConfig::read(&dir.join("config.json"))?;
         let inputs: RunInputs = read_json(&dir.join("run.json"))?;
-        let mut cfg = cfg;
         if let Some(n) = args.iterations {
             cfg.iterations = n;
         }
@@ -264,7 +374,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         let mut value = match &args.config {
             Some(p) => {
                 let v: serde_json::Value = read_json(p)?;
-                let parsed: TrainConfig = serde_json::from_value(v.clone())
+                let parsed: TrainConfig = serde_json::from_value(v)
                     .with_context(|| format!("{}: not a train-grasp config", p.display()))?;
                 serde_json::to_value(parsed)?
             }
@@ -287,6 +397,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         if let Some(s) = args.seed {
             cfg.seed = s;
         }
+        cfg.validate()?;
         let dir = args.out.clone().unwrap_or_else(|| {
             let secs = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -295,22 +406,22 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         });
         std::fs::create_dir_all(dir.join("checkpoints"))
             .with_context(|| format!("creating {}", dir.display()))?;
+        // Absolute paths, so that `--resume` works from any working directory.
+        let absolute = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
         let inputs = RunInputs {
-            labels: args
-                .labels
-                .clone()
-                .unwrap_or_else(|| PathBuf::from(DEMO_LABELS)),
+            labels: absolute(
+                args.labels
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from(DEMO_LABELS)),
+            ),
             object: args.object,
-            data: args.data.clone(),
+            data: args.data.clone().map(absolute),
             command: std::env::args().collect(),
         };
         write_json_atomic(&dir.join("config.json"), &cfg)?;
         write_json_atomic(&dir.join("run.json"), &inputs)?;
         (dir, cfg, inputs)
     };
-    if args.resume.is_some() {
-        write_json_atomic(&run_dir.join("config.json"), &cfg)?;
-    }
     let threads = crate::cli::threads_or_all(args.threads);
     let data_dir = inputs.data.clone().or_else(crate::data::default_data_dir);
     let labels = load_labels(&inputs.labels, inputs.object)?;
@@ -328,6 +439,12 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
     )?;
     let n_envs = venv.len();
     let steps = cfg.task.episode_steps();
+    let protocol = StabilityProtocol::new(
+        cfg.task.grasp_steps,
+        cfg.task.trail_steps,
+        cfg.sim.dt,
+        cfg.sim.substeps,
+    )?;
     // Learned ψ: the learner is the wrist policy (6 actions); the grasp policy given by
     // `--from` stays frozen and is kept in the run dir as its `policy.json`.
     let learned_psi = cfg.task.motion.controller == MotionController::Learned;
@@ -367,16 +484,12 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
     // Fresh or resumed learner.
     let latest = run_dir.join("checkpoints/latest.json");
     let (mut learner, mut normalizer, mut rng, mut start, mut env_steps) = if args.resume.is_some()
-        && latest.exists()
     {
-        let ck: Checkpoint<Vec<Xorshift>> = read_json(&latest)?;
-        venv.set_rng_states(ck.env_rngs)?;
-        anyhow::ensure!(
-            ck.learner.layout.obs_dim == obs_dim,
-            "{}: observation length {} differs from this run's {obs_dim}",
-            latest.display(),
-            ck.learner.layout.obs_dim
-        );
+        let (path, ck) = newest_checkpoint(&run_dir.join("checkpoints"), obs_dim, act_dim)?;
+        venv.set_rng_states(ck.env_rngs)
+            .with_context(|| format!("{}: environment states", path.display()))?;
+        // Only now, with the checkpoint validated, does the run dir change.
+        write_json_atomic(&run_dir.join("config.json"), &cfg)?;
         (
             ck.learner,
             ck.normalizer,
@@ -421,8 +534,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         let it = start;
         let t0 = Instant::now();
         venv.reset(true)?;
-        let std = crate::rl::policy::action_std(&learner.params, &learner.layout).to_vec();
-        let mut rollout = Rollout::new(n_envs, std);
+        let mut rollout = Rollout::new(n_envs, cfg.ppo.sampling_std(&learner));
         let mut m = IterationMetrics {
             iteration: it + 1,
             ..Default::default()
@@ -558,7 +670,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
             let results = grasp_stability(
                 &mut venv,
                 &Controller::Policy(&policy),
-                cfg.task.trail_steps,
+                &protocol,
                 label_of,
                 None,
                 false,

@@ -103,6 +103,50 @@ pub struct GraspLabel {
     pub source: LabelSource,
 }
 
+impl GraspLabel {
+    /// Whether the simulator can take this label: finite coordinates and poses, a quaternion
+    /// that normalises, a positive finite mass (≤ 1,000 kg) and non-negative finite primitive
+    /// sizes. The error names the field and says what was expected.
+    pub fn check_simulable(&self) -> Result<(), (&'static str, String)> {
+        let finite = |field: &'static str, v: &[f64]| match v.iter().position(|x| !x.is_finite()) {
+            Some(i) => Err((
+                field,
+                format!("value {i} is {}: expected a finite number", v[i]),
+            )),
+            None => Ok(()),
+        };
+        finite("grasp configuration (final_qpos)", &self.grasp_qpos)?;
+        finite("initial configuration", &self.initial_qpos)?;
+        for (field, pose) in [
+            ("object grasp pose", &self.object_grasp_pose),
+            ("object initial pose", &self.object_initial_pose),
+        ] {
+            finite(field, &pose.position)?;
+            finite(field, &pose.quaternion)?;
+            let norm = pose.quaternion.iter().map(|q| q * q).sum::<f64>().sqrt();
+            if norm < 1e-6 {
+                return Err((
+                    field,
+                    format!("quaternion of norm {norm}: expected a rotation"),
+                ));
+            }
+        }
+        let m = self.object.mass;
+        if !(m > 0.0 && m <= 1000.0) {
+            return Err(("object mass", format!("{m} kg: expected > 0 and ≤ 1000")));
+        }
+        if let Some(d) = self
+            .object
+            .dims
+            .iter()
+            .find(|d| !(d.is_finite() && **d >= 0.0 && **d <= 10.0))
+        {
+            return Err(("object dims", format!("{d} m: expected 0 to 10")));
+        }
+        Ok(())
+    }
+}
+
 /// A set of labels from one file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LabelSet {
@@ -127,10 +171,17 @@ impl LabelSet {
         Self::load_with(path, &Catalogue::builtin())
     }
 
-    /// Loads a label file whose object ids refer to `catalogue`.
+    /// Loads a label file whose object ids refer to `catalogue`; a label that cannot be
+    /// simulated (non-finite values, a non-positive mass or size) is an error naming its row.
     pub fn load_with(path: &Path, catalogue: &Catalogue) -> Result<Self, ArrayError> {
         let arrays = ArrayFile::read(path)?;
-        Self::from_arrays(&arrays, catalogue)
+        let set = Self::from_arrays(&arrays, catalogue)?;
+        for (row, l) in set.labels.iter().enumerate() {
+            l.check_simulable().map_err(|(field, message)| {
+                field_err(&arrays.file, &format!("row {row}: {field}"), message)
+            })?;
+        }
+        Ok(set)
     }
 
     /// Builds labels from the arrays of a label file of either schema.

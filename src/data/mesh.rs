@@ -226,6 +226,32 @@ impl TriMesh {
         }
     }
 
+    /// A closed cylinder of `radius` along z from −`half_length` to `half_length`, its side cut
+    /// into `segments` (≥ 3) facets, centred at the origin, outward triangles.
+    pub fn cylinder(radius: f64, half_length: f64, segments: usize) -> Self {
+        let n = segments.max(3);
+        let mut vertices = vec![[0.0, 0.0, -half_length], [0.0, 0.0, half_length]];
+        for k in 0..n {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            let (x, y) = (radius * a.cos(), radius * a.sin());
+            vertices.push([x, y, -half_length]);
+            vertices.push([x, y, half_length]);
+        }
+        let mut triangles = Vec::with_capacity(4 * n);
+        for k in 0..n as u32 {
+            let next = (k + 1) % n as u32;
+            let (b0, t0, b1, t1) = (2 + 2 * k, 3 + 2 * k, 2 + 2 * next, 3 + 2 * next);
+            triangles.push([0, b1, b0]);
+            triangles.push([1, t0, t1]);
+            triangles.push([b0, b1, t1]);
+            triangles.push([b0, t1, t0]);
+        }
+        Self {
+            vertices,
+            triangles,
+        }
+    }
+
     /// Size of the axis-aligned bounding box (m).
     pub fn extent(&self) -> [f64; 3] {
         let mut lo = [f64::INFINITY; 3];

@@ -67,6 +67,12 @@ pub struct GraspTaskConfig {
     pub guided_translation_action_std: f64,
     /// Action scale of the wrist translation and rotation without guidance (reference 0.01).
     pub unguided_wrist_action_std: f64,
+    /// GT+PD: hold the label's finger coordinates clamped to the hand's joint limits (`true`)
+    /// instead of as the label gives them (`false`, the default: every DexYCB, GraspTTA and
+    /// ContactOpt label lies beyond some limit, by 0.65–0.87 rad summed on average, and holding
+    /// the clamped pose loses the synthesised labels' contacts; `docs/RESULTS.md`).
+    #[serde(default)]
+    pub gt_pd_clamp_to_limits: bool,
     /// Grasp-phase control steps (the reference's `pre_grasp_steps`).
     pub grasp_steps: usize,
     /// Steps after the grasp phase (the reference's `trail_steps`).
@@ -159,6 +165,7 @@ impl Default for GraspTaskConfig {
             wrist_rotation_action_std: 0.01,
             guided_translation_action_std: 0.001,
             unguided_wrist_action_std: 0.01,
+            gt_pd_clamp_to_limits: false,
             grasp_steps: 60,
             trail_steps: 135,
             reset_noise_xy: 0.02,
@@ -172,6 +179,74 @@ impl Default for GraspTaskConfig {
 }
 
 impl GraspTaskConfig {
+    /// Checks every setting against its meaningful range; the error names the key (`task.…`).
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::sim::world::{check_count, check_range};
+        for (key, v) in [
+            ("task.finger_action_std", self.finger_action_std),
+            (
+                "task.wrist_rotation_action_std",
+                self.wrist_rotation_action_std,
+            ),
+            (
+                "task.guided_translation_action_std",
+                self.guided_translation_action_std,
+            ),
+            (
+                "task.unguided_wrist_action_std",
+                self.unguided_wrist_action_std,
+            ),
+        ] {
+            check_range(key, v, 0.0, 10.0, "")?;
+        }
+        check_count("task.grasp_steps", self.grasp_steps, 0, 100_000)?;
+        check_count("task.trail_steps", self.trail_steps, 0, 100_000)?;
+        check_range("task.reset_noise_xy", self.reset_noise_xy, 0.0, 1.0, "m")?;
+        check_range("task.reset_offset_z", self.reset_offset_z, -1.0, 1.0, "m")?;
+        check_range(
+            "task.reset_noise_rotation",
+            self.reset_noise_rotation,
+            0.0,
+            std::f64::consts::PI,
+            "rad",
+        )?;
+        if let Some(min) = self.reward_clip_min {
+            check_range("task.reward_clip_min", min, -1e6, 0.0, "")?;
+        }
+        crate::sim::world::check_positive(
+            "task.impulse_reference_dt",
+            self.impulse_reference_dt,
+            1.0,
+            "s",
+        )?;
+        let m = &self.motion;
+        check_count("task.motion.steps", m.steps, 0, 100_000)?;
+        for k in 0..3 {
+            check_range(
+                "task.motion.position_min",
+                m.position_min[k],
+                -10.0,
+                10.0,
+                "m",
+            )?;
+            check_range(
+                "task.motion.position_max",
+                m.position_max[k],
+                m.position_min[k],
+                10.0,
+                "m (and at least position_min)",
+            )?;
+        }
+        check_range("task.motion.angle_min", m.angle_min, -10.0, 10.0, "rad")?;
+        check_range(
+            "task.motion.angle_max",
+            m.angle_max,
+            m.angle_min,
+            10.0,
+            "rad (and at least angle_min)",
+        )
+    }
+
     /// Control steps per episode: the grasp phase, then the motion phase if on, else the trail.
     pub fn episode_steps(&self) -> usize {
         if self.motion.steps > 0 {

@@ -303,6 +303,11 @@ impl GraspEnv {
             if self.phase == Phase::Test {
                 t[..6].copy_from_slice(&self.frozen_wrist);
             }
+            if self.config.gt_pd_clamp_to_limits {
+                for (v, [lo, hi]) in t.iter_mut().zip(&self.limits).skip(6) {
+                    *v = v.clamp(*lo, *hi);
+                }
+            }
             return t;
         }
         let mut mean = self.action_mean.clone();

@@ -1,12 +1,18 @@
-//! Interpenetration: the volume of the hand inside the object (m³; tables report cm³).
+//! Interpenetration of the hand and the object, two ways (tables report cm³):
 //!
-//! Both bodies are [`Solid`]s that answer "is this point inside?": primitives analytically,
-//! watertight triangle meshes through a solid voxel grid built once by ray parity along z. The
-//! volume is counted on a regular grid of spacing `h` (cell centres) over the intersection of the
-//! object's and the hand's bounding boxes, in the object frame: a cell counts when its centre is
-//! inside the object and inside any hand solid, so overlapping links count once (a union). The
-//! count is a midpoint-rule estimate; for a mesh the voxelisation adds a second error of the same
-//! order. Both shrink with `h` (the tests state the error on shapes with known overlap).
+//! - **Surface voxels inside the hand** — the grasp-synthesis literature's metric, which the
+//!   paper's table 1 follows: ObMan's and GraspTTA's `intersect_vox(obj_mesh, hand_mesh,
+//!   pitch=0.005)` (hassony2/obman_train `mano_train/netscripts/intersect.py`, hwjiang1510/GraspTTA
+//!   `metric/intersect.py`) voxelises the object with trimesh's `voxelized(pitch)`, which marks
+//!   the voxels that the (subdivided) object *surface* passes through and does not fill them,
+//!   then counts the voxel centres inside the hand mesh, × pitch³. It is therefore a shell
+//!   measure: a hand lying on the surface already counts about half the shell under it.
+//! - **Intersection volume** — the volume of the hand inside the solid object: both bodies are
+//!   [`Solid`]s that answer "is this point inside?" (primitives analytically, watertight meshes
+//!   through a solid voxel grid built once by ray parity along z), counted on a regular grid of
+//!   spacing `h` (cell centres) over the intersection of their bounding boxes, in the object
+//!   frame; overlapping links count once (a union). A midpoint-rule estimate whose error shrinks
+//!   with `h` (the tests state it on shapes with known overlap).
 
 use crate::data::labels::LabelObject;
 use crate::data::mesh::{MeshError, TriMesh};
@@ -14,12 +20,42 @@ use crate::data::objects::CollisionKind;
 use crate::sim::hand_model::{HandModel, Shape};
 use crate::sim::rotation::{isometry_from_xyz_rpy, quat_from_wxyz};
 use nalgebra::{Isometry3, Point3, Translation3};
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 use std::sync::Arc;
 
-/// Default sampling spacing of the interpenetration metric (m): 1 mm.
+/// Default sampling spacing of the intersection volume (m): 1 mm.
 pub const DEFAULT_RESOLUTION_M: f64 = 0.001;
+
+/// Voxel pitch of the literature's surface-voxel metric (m): `pitch=0.005` in ObMan's and
+/// GraspTTA's evaluation.
+pub const SURFACE_VOXEL_PITCH_M: f64 = 0.005;
+
+/// Centres (mesh frame, m) of the voxels of side `pitch` that the surface of `mesh` passes
+/// through, found as trimesh's `voxelized(pitch)` finds them: every triangle is sampled on a
+/// barycentric grid with steps no longer than `pitch` (its subdivision to edges ≤ `pitch`), and
+/// each sample is rounded to the nearest multiple of `pitch`. Sorted, without duplicates.
+pub fn surface_voxel_centres(mesh: &TriMesh, pitch: f64) -> Vec<Point3<f64>> {
+    let mut cells = BTreeSet::new();
+    let v = |i: u32| nalgebra::Vector3::from(mesh.vertices[i as usize]);
+    for t in &mesh.triangles {
+        let (a, b, c) = (v(t[0]), v(t[1]), v(t[2]));
+        let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
+        // A degenerate or huge triangle is bounded by the mesh's own extent (checked finite
+        // when the mesh was read); 10⁴ steps per edge cover a 50 m triangle at 5 mm.
+        let n = ((longest / pitch).ceil() as usize).clamp(1, 10_000);
+        for i in 0..=n {
+            for j in 0..=n - i {
+                let p = a + (b - a) * (i as f64 / n as f64) + (c - a) * (j as f64 / n as f64);
+                cells.insert([0, 1, 2].map(|k| (p[k] / pitch).round() as i64));
+            }
+        }
+    }
+    cells
+        .into_iter()
+        .map(|c| Point3::new(c[0] as f64, c[1] as f64, c[2] as f64) * pitch)
+        .collect()
+}
 
 /// A solid in its own frame (m).
 #[derive(Clone, Debug)]
@@ -287,21 +323,7 @@ impl HandSolids {
         object_pose: &Isometry3<f64>,
         h: f64,
     ) -> f64 {
-        let to_object = object_pose.inverse();
-        let posed: Vec<PosedSolid> = self
-            .parts
-            .iter()
-            .map(|(l, frame, s)| {
-                let in_object = to_object * link_poses[*l] * frame;
-                let (lo, hi) = transformed_bounds(&in_object, s.bounds());
-                PosedSolid {
-                    to_solid: in_object.inverse(),
-                    solid: s,
-                    lo,
-                    hi,
-                }
-            })
-            .collect();
+        let posed = self.posed_in(link_poses, object_pose);
         let (olo, ohi) = object.bounds();
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
@@ -329,11 +351,7 @@ impl HandSolids {
                     if !object.contains(&p) {
                         continue;
                     }
-                    let in_hand = posed.iter().any(|s| {
-                        (0..3).all(|a| p[a] >= s.lo[a] && p[a] <= s.hi[a])
-                            && s.solid.contains(&(s.to_solid * p))
-                    });
-                    if in_hand {
+                    if posed.iter().any(|s| s.contains(&p)) {
                         count += 1;
                     }
                 }
@@ -341,18 +359,76 @@ impl HandSolids {
         }
         count as f64 * h.powi(3)
     }
+
+    /// The literature's interpenetration (m³): the object's surface voxel centres `centres`
+    /// (object frame, from [`surface_voxel_centres`] at `pitch`) that lie inside the hand, the
+    /// object posed at `object_pose` and the links at `link_poses` (world), × `pitch`³.
+    pub fn surface_voxels_inside(
+        &self,
+        link_poses: &[Isometry3<f64>],
+        centres: &[Point3<f64>],
+        object_pose: &Isometry3<f64>,
+        pitch: f64,
+    ) -> f64 {
+        let posed = self.posed_in(link_poses, object_pose);
+        let inside = centres
+            .iter()
+            .filter(|p| posed.iter().any(|s| s.contains(p)))
+            .count();
+        inside as f64 * pitch.powi(3)
+    }
+
+    /// Every part placed in the frame of the object at `object_pose`, links at `link_poses`.
+    fn posed_in(
+        &self,
+        link_poses: &[Isometry3<f64>],
+        object_pose: &Isometry3<f64>,
+    ) -> Vec<PosedSolid<'_>> {
+        let to_object = object_pose.inverse();
+        self.parts
+            .iter()
+            .map(|(l, frame, s)| {
+                let in_object = to_object * link_poses[*l] * frame;
+                let (lo, hi) = transformed_bounds(&in_object, s.bounds());
+                PosedSolid {
+                    to_solid: in_object.inverse(),
+                    solid: s,
+                    lo,
+                    hi,
+                }
+            })
+            .collect()
+    }
 }
 
-/// The metric set up for one evaluation: the hand's solids and the solid of every object.
+/// Both measures of one pose (cm³).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interpenetration {
+    /// The literature's surface-voxel measure (the paper's table 1).
+    pub surface_voxels_cm3: f64,
+    /// The hand volume inside the solid object.
+    pub volume_cm3: f64,
+}
+
+impl Interpenetration {
+    /// Not measured (no probe, or an object without a solid).
+    pub const NOT_MEASURED: Self = Self {
+        surface_voxels_cm3: f64::NAN,
+        volume_cm3: f64::NAN,
+    };
+}
+
+/// The metrics set up for one evaluation: the hand's solids and, per object, its solid and its
+/// surface voxel centres.
 pub struct InterpenetrationProbe {
     hand: HandSolids,
-    objects: HashMap<u32, Solid>,
+    objects: HashMap<u32, (Solid, Vec<Point3<f64>>)>,
     resolution: f64,
 }
 
 impl InterpenetrationProbe {
-    /// Builds the solids of `objects` (full-resolution meshes from `data_dir`) and keeps `hand`;
-    /// everything is sampled at `resolution` (m).
+    /// Builds the solids of `objects` (full-resolution meshes from `data_dir`) sampled at
+    /// `resolution` (m) and their surface voxels at [`SURFACE_VOXEL_PITCH_M`], and keeps `hand`.
     pub fn new<'a>(
         hand: HandSolids,
         objects: impl IntoIterator<Item = &'a LabelObject>,
@@ -362,7 +438,9 @@ impl InterpenetrationProbe {
         let mut solids = HashMap::new();
         for o in objects {
             if let std::collections::hash_map::Entry::Vacant(e) = solids.entry(o.id) {
-                e.insert(object_solid(o, data_dir, resolution)?);
+                let centres =
+                    surface_voxel_centres(&object_surface(o, data_dir)?, SURFACE_VOXEL_PITCH_M);
+                e.insert((object_solid(o, data_dir, resolution)?, centres));
             }
         }
         Ok(Self {
@@ -372,25 +450,61 @@ impl InterpenetrationProbe {
         })
     }
 
-    /// Hand volume inside object `object_id` (cm³): links at `link_poses` (world), the object
-    /// at `object_pose` (world position and quaternion w, x, y, z).
-    pub fn measure_cm3(
+    /// Both measures for object `object_id`: links at `link_poses` (world), the object at
+    /// `object_pose` (world position and quaternion w, x, y, z).
+    pub fn measure(
         &self,
         object_id: u32,
         link_poses: &[Isometry3<f64>],
         object_pose: [f64; 7],
-    ) -> f64 {
-        let Some(solid) = self.objects.get(&object_id) else {
-            return f64::NAN;
+    ) -> Interpenetration {
+        let Some((solid, centres)) = self.objects.get(&object_id) else {
+            return Interpenetration::NOT_MEASURED;
         };
         let o = object_pose;
         let pose = Isometry3::from_parts(
             Translation3::new(o[0], o[1], o[2]),
             quat_from_wxyz([o[3], o[4], o[5], o[6]]),
         );
-        self.hand
-            .volume_inside(link_poses, solid, &pose, self.resolution)
-            * 1e6
+        Interpenetration {
+            surface_voxels_cm3: self.hand.surface_voxels_inside(
+                link_poses,
+                centres,
+                &pose,
+                SURFACE_VOXEL_PITCH_M,
+            ) * 1e6,
+            volume_cm3: self
+                .hand
+                .volume_inside(link_poses, solid, &pose, self.resolution)
+                * 1e6,
+        }
+    }
+}
+
+/// The object's surface for the surface-voxel metric: the explicit mesh of a user object, else
+/// the full-resolution YCB mesh `data_dir/ycb/<name>/textured_meshlab.obj` when it exists (also
+/// for objects simulated as primitives: the literature measures the real mesh), else the
+/// primitive's own surface.
+pub fn object_surface(object: &LabelObject, data_dir: Option<&Path>) -> Result<TriMesh, MeshError> {
+    let ycb = data_dir.map(|d| {
+        d.join("ycb")
+            .join(&object.name)
+            .join("textured_meshlab.obj")
+    });
+    if let Some(p) = &object.mesh {
+        return TriMesh::read_obj(p);
+    }
+    if let Some(p) = ycb.filter(|p| p.is_file()) {
+        return TriMesh::read_obj(&p);
+    }
+    let d = object.dims;
+    match object.collision {
+        CollisionKind::Cylinder => Ok(TriMesh::cylinder(d[0], d[1] / 2.0, 64)),
+        CollisionKind::Box => Ok(TriMesh::cuboid([d[0] / 2.0, d[1] / 2.0, d[2] / 2.0])),
+        CollisionKind::Mesh | CollisionKind::AlignedMesh => Err(MeshError {
+            file: format!("ycb/{}/textured_meshlab.obj", object.name),
+            message: "the interpenetration metric needs the object mesh but no data directory was given (--data DIR or DGRASP_DATA)".into(),
+        }),
     }
 }
 
@@ -438,6 +552,14 @@ struct PosedSolid<'a> {
     solid: &'a Solid,
     lo: [f64; 3],
     hi: [f64; 3],
+}
+
+impl PosedSolid<'_> {
+    /// Whether `p` (object frame) is inside this part.
+    fn contains(&self, p: &Point3<f64>) -> bool {
+        (0..3).all(|a| p[a] >= self.lo[a] && p[a] <= self.hi[a])
+            && self.solid.contains(&(self.to_solid * p))
+    }
 }
 
 /// Bounds of a box (`bounds` in its frame) after `iso`.
@@ -501,6 +623,48 @@ mod tests {
         );
         let v = link.volume_inside(&[turn * pose], &mesh, &turn, 0.0005);
         assert!((v * 1e6 - 2.0).abs() < 0.1, "{} cm³", v * 1e6);
+    }
+
+    #[test]
+    fn surface_voxels_of_a_cube_are_its_shell_of_grid_cells() {
+        // A 10 cm cube at 5 mm: the grid points on its faces, 21³ − 19³ of them.
+        let centres = surface_voxel_centres(&TriMesh::cuboid([0.05; 3]), 0.005);
+        assert_eq!(centres.len(), 21usize.pow(3) - 19usize.pow(3));
+        assert!(centres
+            .iter()
+            .all(|p| (0..3).any(|a| (p[a].abs() - 0.05).abs() < 1e-12)));
+        // A cylinder's shell: every centre within a voxel of its surface.
+        let cyl = surface_voxel_centres(&TriMesh::cylinder(0.03, 0.05, 64), 0.005);
+        let half_diag = 0.005 * 3f64.sqrt() / 2.0;
+        let to_surface = |p: &Point3<f64>| {
+            let (rho, z) = (p.x.hypot(p.y), p.z.abs());
+            if rho <= 0.03 && z <= 0.05 {
+                (0.03 - rho).min(0.05 - z)
+            } else {
+                (rho - 0.03).max(0.0).hypot((z - 0.05).max(0.0))
+            }
+        };
+        assert!(!cyl.is_empty() && cyl.iter().all(|p| to_surface(p) <= half_diag + 1e-9));
+    }
+
+    #[test]
+    fn a_link_lying_on_a_face_counts_the_shell_cells_under_it() {
+        // A 2 cm × 2.5 cm × 2.5 cm box link centred on the +x face of a 10 cm cube: the face's
+        // grid points with |y|, |z| ≤ 1.25 cm, 5 × 5 of them, × (5 mm)³ = 3.125 cm³, whether the
+        // link sinks 1 cm into the cube or only covers the surface.
+        let link = one_part(Solid::Box {
+            half: [0.01, 0.0125, 0.0125],
+        });
+        let centres = surface_voxel_centres(&TriMesh::cuboid([0.05; 3]), 0.005);
+        for depth in [0.01, 0.0001] {
+            let pose = Isometry3::translation(0.05 + 0.01 - depth, 0.0, 0.0);
+            let v = link.surface_voxels_inside(&[pose], &centres, &Isometry3::identity(), 0.005);
+            assert!((v * 1e6 - 3.125).abs() < 1e-9, "{} cm³", v * 1e6);
+        }
+        // Clear of the surface: nothing.
+        let away = Isometry3::translation(0.07, 0.0, 0.0);
+        let v = link.surface_voxels_inside(&[away], &centres, &Isometry3::identity(), 0.005);
+        assert_eq!(v, 0.0);
     }
 
     #[test]

@@ -62,7 +62,8 @@ pub fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f6
     (mpe, geodesic)
 }
 
-/// Runs the grasp phase (policy acting, deterministic), then `motion_steps` of motion toward
+/// Runs `grasp_steps` of grasp phase (policy acting, deterministic), then `motion_steps` of
+/// motion toward
 /// `targets[i]` for environment i; `label_of(i)` and `target_of(i)` name the label and target.
 /// With `freeze_fingers` the fingers are held by PD at their pose at the switch ("static
 /// grasp"). With `wrist_policy` (learned ψ), that policy's 6 actions replace the controller's
@@ -75,6 +76,7 @@ pub fn motion_episodes(
     controller: &Controller,
     wrist_policy: Option<&PolicySnapshot>,
     targets: &[Isometry3<f64>],
+    grasp_steps: usize,
     motion_steps: usize,
     freeze_fingers: bool,
     label_of: impl Fn(usize) -> usize,
@@ -89,7 +91,6 @@ pub fn motion_episodes(
     } else {
         Vec::new()
     };
-    let grasp_steps = venv.envs().first().map_or(0, |e| e.config().grasp_steps);
     let mut obs = Vec::new();
     let mut motion_obs = Vec::new();
     for k in 0..grasp_steps + motion_steps {

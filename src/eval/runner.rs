@@ -3,15 +3,17 @@
 
 use crate::env::grasp_env::Phase;
 use crate::env::vec_env::VecEnv;
-use crate::eval::grasp_test::{FallTracker, GraspTestResult};
-use crate::eval::interpenetration::InterpenetrationProbe;
+use crate::eval::grasp_test::{GraspTestResult, SlipTracker, StabilityProtocol};
+use crate::eval::interpenetration::{Interpenetration, InterpenetrationProbe};
 use crate::eval::recording::EpisodeRecord;
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::sim::world::SimError;
 use rayon::prelude::*;
 
 /// Control steps the GT+PD baseline holds the label pose with the table up before the test
-/// (lets the PD settle the label's penetrations, as the probe in `docs/sim-design.md`).
+/// (lets the PD settle the label's penetrations). The reference's GT+PD evaluation is not in
+/// its release; this settle is our reading of the paper's "place the object into the hand via
+/// the grasp label, then maintain the grasp using PD control".
 pub const GT_PD_SETTLE_STEPS: usize = 10;
 
 /// What acts during the test.
@@ -78,29 +80,32 @@ pub(crate) fn new_records(venv: &VecEnv, label_of: &impl Fn(usize) -> usize) -> 
         .collect()
 }
 
-/// Grasp phase, then `test_steps` in test mode; one result per environment, `label_of(env)`
-/// naming its label index. With `probe`, the interpenetration at the end of the grasp phase is
-/// measured (else it is reported as NaN). With `record`, every control step of every episode is
-/// recorded.
+/// The stability test under `protocol`: `protocol.grasp_steps` of grasp phase (for GT+PD the
+/// settle, [`GT_PD_SETTLE_STEPS`] by [`StabilityProtocol::with_grasp_steps`]), then
+/// `protocol.test_steps` in
+/// test mode, scored as `dgrasp_test/runner.py` scores them; one result per environment,
+/// `label_of(env)` naming its label index. With `probe`, the interpenetration at the end of the
+/// grasp phase is measured, and for GT+PD also at the label pose before any step (else it is
+/// reported as NaN). With `record`, every control step of
+/// every episode is recorded.
 pub fn grasp_stability(
     venv: &mut VecEnv,
     controller: &Controller,
-    test_steps: usize,
+    protocol: &StabilityProtocol,
     label_of: impl Fn(usize) -> usize,
     probe: Option<&InterpenetrationProbe>,
     record: bool,
 ) -> Result<(Vec<GraspTestResult>, Vec<EpisodeRecord>), SimError> {
     let n = venv.len();
-    let grasp_steps = match controller {
-        Controller::Policy(_) => {
-            venv.reset(false)?;
-            venv.envs().first().map_or(0, |e| e.config().grasp_steps)
-        }
-        Controller::HoldLabel => {
-            venv.reset_at_labels()?;
-            GT_PD_SETTLE_STEPS
-        }
+    match controller {
+        Controller::Policy(_) => venv.reset(false)?,
+        Controller::HoldLabel => venv.reset_at_labels()?,
+    }
+    let at_label = match (controller, probe) {
+        (Controller::HoldLabel, Some(p)) => measure_all(venv, p),
+        _ => vec![Interpenetration::NOT_MEASURED; n],
     };
+    let grasp_steps = protocol.grasp_steps;
     let mut records = if record {
         new_records(venv, &label_of)
     } else {
@@ -126,31 +131,30 @@ pub fn grasp_stability(
             crate::eval::grasp_test::contact_ratio(&e.label().target_contacts, &touching)
         })
         .collect();
-    let interpenetration: Vec<f64> = venv
+    let interpenetration = match probe {
+        Some(p) => measure_all(venv, p),
+        None => vec![Interpenetration::NOT_MEASURED; n],
+    };
+    let position = |e: &crate::env::grasp_env::GraspEnv| {
+        let p = e.state().object_pose;
+        [p[0], p[1], p[2]]
+    };
+    let mut trackers: Vec<SlipTracker> = venv
         .envs()
-        .par_iter()
-        .map(|e| {
-            probe.map_or(f64::NAN, |p| {
-                p.measure_cm3(
-                    e.label().object.id,
-                    &e.world().link_poses(),
-                    e.state().object_pose,
-                )
-            })
-        })
+        .iter()
+        .map(|e| SlipTracker::start(position(e)))
         .collect();
     venv.enter_test_mode()?;
-    let mut trackers = vec![FallTracker::default(); n];
-    for _ in 0..test_steps {
+    for k in 0..protocol.test_steps {
         venv.observe(&mut obs);
         let a = controller.act(&obs, n);
         venv.step(&a)?;
-        for (t, e) in trackers.iter_mut().zip(venv.envs()) {
-            let p = e.state().object_pose;
-            t.observe(
-                [p[0], p[1], p[2]],
-                e.world().contacts().object_touches_table,
-            );
+        // runner.py observes at the top of its loop: the state after the last test step is
+        // never scored (`runner.py:299-316`).
+        if k + 1 < protocol.test_steps {
+            for (t, e) in trackers.iter_mut().zip(venv.envs()) {
+                t.observe(position(e), e.world().contacts().object_touches_table);
+            }
         }
         if record {
             record_step(venv, &mut records);
@@ -160,15 +164,35 @@ pub fn grasp_stability(
         .iter()
         .zip(venv.envs())
         .enumerate()
-        .map(|(i, (t, e))| GraspTestResult {
-            label: label_of(i),
-            object: e.label().object.id,
-            success: !t.fallen(),
-            sim_dist_mm: t.sim_dist_mm(),
-            contact_ratio: contact_ratio[i],
-            held_steps: t.held_steps(),
-            interpenetration_cm3: interpenetration[i],
+        .map(|(i, (t, e))| {
+            let score = t.score(protocol.window);
+            GraspTestResult {
+                label: label_of(i),
+                object: e.label().object.id,
+                success: score.success,
+                sim_dist_mm: score.sim_dist_mm,
+                contact_ratio: contact_ratio[i],
+                held_steps: score.held_steps,
+                interpenetration_cm3: interpenetration[i].surface_voxels_cm3,
+                intersection_volume_cm3: interpenetration[i].volume_cm3,
+                label_interpenetration_cm3: at_label[i].surface_voxels_cm3,
+                label_intersection_volume_cm3: at_label[i].volume_cm3,
+            }
         })
         .collect();
     Ok((results, records))
+}
+
+/// Both interpenetration measures of every environment's current pose.
+fn measure_all(venv: &VecEnv, probe: &InterpenetrationProbe) -> Vec<Interpenetration> {
+    venv.envs()
+        .par_iter()
+        .map(|e| {
+            probe.measure(
+                e.label().object.id,
+                &e.world().link_poses(),
+                e.state().object_pose,
+            )
+        })
+        .collect()
 }

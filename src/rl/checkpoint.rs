@@ -21,6 +21,23 @@ pub struct PolicySnapshot {
 }
 
 impl PolicySnapshot {
+    /// Checks a loaded policy: layout and parameters ([`PolicyLayout::validate`]) and a
+    /// normaliser, if any, of the observation length.
+    pub fn validate(&self) -> Result<(), String> {
+        self.layout.validate(&self.params)?;
+        if let Some(n) = &self.normalizer {
+            if n.mean.len() != self.layout.obs_dim || n.var.len() != self.layout.obs_dim {
+                return Err(format!(
+                    "the observation normaliser has {} means and {} variances for {} observations",
+                    n.mean.len(),
+                    n.var.len(),
+                    self.layout.obs_dim
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Deterministic actions (the Gaussian mean) for a batch of raw observations.
     pub fn act_mean(&self, obs: &[f32], batch: usize) -> Vec<f32> {
         let mut o = obs.to_vec();

@@ -92,6 +92,39 @@ impl PolicyLayout {
         }
     }
 
+    /// Checks that this layout is the one [`PolicyLayout::new`] builds for its own sizes (a
+    /// loaded file cannot place a layer outside the vector) and that `params` fills it with
+    /// finite values.
+    pub fn validate(&self, params: &[f32]) -> Result<(), String> {
+        let hidden: Vec<usize> = self
+            .actor
+            .iter()
+            .take(self.actor.len().saturating_sub(1))
+            .map(|l| l.outputs)
+            .collect();
+        let plausible = self.obs_dim <= 1 << 20
+            && self.act_dim <= 1 << 16
+            && hidden.len() <= 64
+            && hidden.iter().all(|&w| w <= 1 << 16);
+        if !plausible || *self != Self::new(self.obs_dim, self.act_dim, &hidden) {
+            return Err(format!(
+                "the network layout is not a consistent {}-input, {}-output actor-critic",
+                self.obs_dim, self.act_dim
+            ));
+        }
+        if params.len() != self.len {
+            return Err(format!(
+                "the layout needs {} parameters, the file has {}",
+                self.len,
+                params.len()
+            ));
+        }
+        if let Some(i) = params.iter().position(|p| !p.is_finite()) {
+            return Err(format!("parameter {i} is not finite ({})", params[i]));
+        }
+        Ok(())
+    }
+
     /// Fresh parameters: orthogonal weights (gain √2, as the reference initialises every layer),
     /// zero biases, std `init_std`.
     pub fn init(&self, rng: &mut Rng, init_std: f32) -> Vec<f32> {

@@ -53,6 +53,37 @@ pub struct PpoConfig {
     /// config without it reads as `shuffled`.
     #[serde(default = "MinibatchOrder::shuffled")]
     pub minibatch_order: MinibatchOrder,
+    /// Which σ the rollout samples its actions with (and stores as the old σ of the KL).
+    /// `learned` (the default, and how every config without the setting was trained) or
+    /// `initial`, the reference's effective behaviour.
+    #[serde(default)]
+    pub sampling_std: SamplingStd,
+}
+
+/// The σ that actions are sampled with during a rollout.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SamplingStd {
+    /// The policy's learned σ (floored at `min_std` after each update).
+    #[default]
+    Learned,
+    /// `init_std` for the whole run, as the reference's code does: its
+    /// `MultivariateGaussianDiagonalCovariance` copies σ to `std_np` once in `__init__`
+    /// (christsa/dgrasp `raisimGymTorch/algo/ppo/module.py:110`), samples and computes the
+    /// rollout's log-probabilities with `std_np` (`module.py:116`), stores it as the old σ
+    /// (`algo/ppo/ppo.py:83`), and `Actor.update()`, the only refresh (`module.py:41-42`), is
+    /// never called. The learned σ enters only the new log-probability, the entropy and the KL.
+    Initial,
+}
+
+impl PpoConfig {
+    /// The σ (per action) a rollout samples with, for the learner's current parameters.
+    pub fn sampling_std(&self, learner: &LearnerState) -> Vec<f32> {
+        match self.sampling_std {
+            SamplingStd::Learned => action_std(&learner.params, &learner.layout).to_vec(),
+            SamplingStd::Initial => vec![self.init_std as f32; learner.layout.act_dim],
+        }
+    }
 }
 
 /// Order of the transitions an update epoch splits into minibatches.
@@ -71,6 +102,67 @@ pub enum MinibatchOrder {
 impl MinibatchOrder {
     fn shuffled() -> Self {
         Self::Shuffled
+    }
+}
+
+impl PpoConfig {
+    /// Checks every setting against its meaningful range; the error names the key (`ppo.…`).
+    pub fn validate(&self) -> Result<(), String> {
+        let within = |key: &str, v: f64, lo: f64, hi: f64| {
+            if v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("ppo.{key}: expected {lo} to {hi}, got {v}"))
+            }
+        };
+        let positive = |key: &str, v: f64, hi: f64| {
+            if v > 0.0 && v <= hi {
+                Ok(())
+            } else {
+                Err(format!(
+                    "ppo.{key}: expected a positive value up to {hi}, got {v}"
+                ))
+            }
+        };
+        let count = |key: &str, v: usize, hi: usize| {
+            if (1..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "ppo.{key}: expected a whole number from 1 to {hi}, got {v}"
+                ))
+            }
+        };
+        within("gamma", self.gamma, 0.0, 1.0)?;
+        within("lambda", self.lambda, 0.0, 1.0)?;
+        count("epochs", self.epochs, 1000)?;
+        count("minibatches", self.minibatches, 100_000)?;
+        positive("clip", self.clip, 10.0)?;
+        within("value_coef", self.value_coef, 0.0, 1e3)?;
+        within("entropy_coef", self.entropy_coef, -1e3, 1e3)?;
+        positive("learning_rate", self.learning_rate, 1.0)?;
+        if let Some(kl) = self.desired_kl {
+            positive("desired_kl", kl, 10.0)?;
+        }
+        let [lo, hi] = self.learning_rate_bounds;
+        positive("learning_rate_bounds[0]", lo, 1.0)?;
+        within("learning_rate_bounds[1]", hi, lo, 1.0)?;
+        positive("max_grad_norm", self.max_grad_norm, 1e6)?;
+        within("min_std", self.min_std, 0.0, 1e3)?;
+        positive("init_std", self.init_std, 1e3)?;
+        within("adam_betas[0]", self.adam_betas[0], 0.0, 0.999_999)?;
+        within("adam_betas[1]", self.adam_betas[1], 0.0, 0.999_999)?;
+        positive("adam_eps", self.adam_eps, 1.0)?;
+        if self.hidden.is_empty() || self.hidden.len() > 16 {
+            return Err(format!(
+                "ppo.hidden: expected 1 to 16 layer widths, got {}",
+                self.hidden.len()
+            ));
+        }
+        for &w in &self.hidden {
+            count("hidden", w, 4096)?;
+        }
+        Ok(())
     }
 }
 
@@ -94,6 +186,7 @@ impl Default for PpoConfig {
             adam_eps: 1e-8,
             hidden: vec![128, 128],
             minibatch_order: MinibatchOrder::InOrder,
+            sampling_std: SamplingStd::Learned,
         }
     }
 }
@@ -123,6 +216,21 @@ pub struct LearnerState {
 }
 
 impl LearnerState {
+    /// Checks a loaded learner: its layout and parameters ([`PolicyLayout::validate`]) and
+    /// Adam moments of the same length.
+    pub fn validate(&self) -> Result<(), String> {
+        self.layout.validate(&self.params)?;
+        if self.adam.m.len() != self.params.len() || self.adam.v.len() != self.params.len() {
+            return Err(format!(
+                "the optimiser state holds {} and {} moments for {} parameters",
+                self.adam.m.len(),
+                self.adam.v.len(),
+                self.params.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// Fresh networks for the given sizes.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: &PpoConfig, rng: &mut Rng) -> Self {
         let layout = PolicyLayout::new(obs_dim, act_dim, &cfg.hidden);
@@ -176,9 +284,10 @@ impl Rollout {
         }
     }
 
-    /// Samples actions for a batch of observations (envs × obs_dim): a = μ + σ·ε. Stores the
-    /// observation, action, mean, log-prob and value; returns the actions. `deterministic`
-    /// acts with the mean (evaluation) and stores nothing.
+    /// Samples actions for a batch of observations (envs × obs_dim): a = μ + σ·ε with the
+    /// rollout's σ ([`PpoConfig::sampling_std`]). Stores the observation, action, mean,
+    /// log-prob (under that σ) and value; returns the actions. `deterministic` acts with the
+    /// mean (evaluation) and stores nothing.
     pub fn act(
         &mut self,
         learner: &LearnerState,
@@ -191,15 +300,15 @@ impl Rollout {
         if deterministic {
             return mean;
         }
-        let std = action_std(&learner.params, l);
+        let std = &self.std;
         let mut actions = mean.clone();
         for (i, a) in actions.iter_mut().enumerate() {
             *a += std[i % l.act_dim] * rng.normal() as f32;
         }
         for e in 0..self.envs {
             let r = e * l.act_dim..(e + 1) * l.act_dim;
-            self.log_probs
-                .push(gaussian_log_prob(&actions[r.clone()], &mean[r], std));
+            let lp = gaussian_log_prob(&actions[r.clone()], &mean[r], std);
+            self.log_probs.push(lp);
         }
         self.obs.extend_from_slice(obs);
         self.actions.extend_from_slice(&actions);
@@ -713,6 +822,53 @@ mod gradient_tests {
             run(MinibatchOrder::InOrder, 1),
             run(MinibatchOrder::Shuffled, 1)
         );
+    }
+
+    #[test]
+    fn initial_sampling_std_stays_at_init_std_while_the_learned_std_moves() {
+        for mode in [SamplingStd::Learned, SamplingStd::Initial] {
+            let cfg = PpoConfig {
+                hidden: vec![4],
+                init_std: 1.0,
+                min_std: 0.2,
+                minibatches: 1,
+                epochs: 2,
+                sampling_std: mode,
+                ..PpoConfig::default()
+            };
+            let mut rng = Rng::new(3);
+            let mut l = LearnerState::new(2, 1, &cfg, &mut rng);
+            let mut sampled = Vec::new();
+            for it in 0..4 {
+                let std = cfg.sampling_std(&l);
+                sampled.push(std[0]);
+                let mut r = Rollout::new(2, std);
+                for step in 0..4 {
+                    let x = (step + it) as f32 * 0.1;
+                    let a = r.act(&l, &[x, 0.2, -0.3, x], &mut rng, false);
+                    // Reward the actions near the mean: σ shrinks.
+                    let means = evaluate(&l.params, &l.layout, &[x, 0.2, -0.3, x], 2).0;
+                    let rewards: Vec<f64> = a
+                        .iter()
+                        .zip(&means)
+                        .map(|(a, m)| -((a - m).abs() as f64))
+                        .collect();
+                    r.record(&rewards, &[false, false]);
+                }
+                update(&mut l, &r, &[0.0, 0.0], &cfg, &mut rng);
+            }
+            let learned = action_std(&l.params, &l.layout)[0];
+            assert!(learned < 0.999, "{mode:?}: the learned σ moved ({learned})");
+            match mode {
+                SamplingStd::Initial => assert!(sampled.iter().all(|&s| s == 1.0), "{sampled:?}"),
+                SamplingStd::Learned => assert!(sampled[3] < 1.0, "{sampled:?}"),
+            }
+        }
+        // Configs without the setting read as the learned σ they were trained with.
+        let mut json = serde_json::to_value(PpoConfig::default()).unwrap();
+        json.as_object_mut().unwrap().remove("sampling_std");
+        let old: PpoConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(old.sampling_std, SamplingStd::Learned);
     }
 
     #[test]

@@ -24,11 +24,14 @@ pub const TABLE_CENTER: [f64; 3] = [1.25, 0.0, 0.25];
 pub const TABLE_HALF_EXTENTS: [f64; 3] = [1.0, 0.5, 0.25];
 /// Height of the table top (m).
 pub const TABLE_TOP_Z: f64 = 0.5;
-/// Where a lowered table goes: far below the ground, out of reach.
-const LOWERED_TABLE_Z: f64 = -10.0;
+/// Centre height (m) of the lowered table: the reference's test moves the box to
+/// `setPosition(1.25, 0, 0.0)` (`dgrasp_test/Environment.hpp:772`), so its top drops from 0.5 to
+/// 0.25 m and a dropped object lands on it.
+pub const LOWERED_TABLE_CENTER_Z: f64 = 0.0;
 
 /// PD gains: τ = kp (q_ref − q) − kd q̇, per coordinate group.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PdGains {
     /// Wrist translation stiffness (N/m).
     pub kp_translation: f64,
@@ -52,6 +55,7 @@ impl PdGains {
 
 /// Simulation settings.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SimConfig {
     /// Which rapier articulation represents the hand.
     pub articulation: ArticulationKind,
@@ -85,7 +89,7 @@ pub struct SimConfig {
 
 /// How rapier's contact constraints treat penetration (its defaults, in m and m/s, unless set).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ContactSolverConfig {
     /// Penetration depth left uncorrected (m; rapier default 0.005).
     pub allowed_penetration: f64,
@@ -141,7 +145,110 @@ impl Default for SimConfig {
     }
 }
 
+/// `Ok` when `v` lies in `[lo, hi]` (NaN never does), else the key, the range and the value.
+pub fn check_range(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), String> {
+    if v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(format!("{key}: expected {lo} to {hi} {unit}, got {v}"))
+    }
+}
+
+/// `Ok` when `v` is positive and at most `hi` (NaN never is), else the key, the range and the
+/// value.
+pub fn check_positive(key: &str, v: f64, hi: f64, unit: &str) -> Result<(), String> {
+    if v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(format!(
+            "{key}: expected a positive value up to {hi} {unit}, got {v}"
+        ))
+    }
+}
+
+/// `Ok` when the count `v` lies in `[lo, hi]`, else the key, the range and the value.
+pub fn check_count(key: &str, v: usize, lo: usize, hi: usize) -> Result<(), String> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(format!(
+            "{key}: expected a whole number from {lo} to {hi}, got {v}"
+        ))
+    }
+}
+
 impl SimConfig {
+    /// Checks every setting against the range in which the simulation means something; the
+    /// error names the key (`sim.…`), what was expected and what was given. A zero or negative
+    /// step, for one, would freeze the physics and let every grasp "hold".
+    pub fn validate(&self) -> Result<(), String> {
+        check_positive("sim.dt", self.dt, 0.1, "s")?;
+        check_count("sim.substeps", self.substeps, 1, 1000)?;
+        check_count("sim.solver_iterations", self.solver_iterations, 1, 100)?;
+        check_count(
+            "sim.internal_pgs_iterations",
+            self.internal_pgs_iterations,
+            1,
+            1000,
+        )?;
+        let g = &self.gains;
+        check_range(
+            "sim.gains.kp_translation",
+            g.kp_translation,
+            0.0,
+            1e6,
+            "N/m",
+        )?;
+        check_range(
+            "sim.gains.kd_translation",
+            g.kd_translation,
+            0.0,
+            1e4,
+            "N·s/m",
+        )?;
+        check_range("sim.gains.kp_rotation", g.kp_rotation, 0.0, 1e6, "N·m/rad")?;
+        check_range(
+            "sim.gains.kd_rotation",
+            g.kd_rotation,
+            0.0,
+            1e4,
+            "N·m·s/rad",
+        )?;
+        check_range("sim.friction", self.friction, 0.0, 10.0, "")?;
+        check_range("sim.restitution", self.restitution, 0.0, 1.0, "")?;
+        check_range("sim.gravity", self.gravity, 0.0, 100.0, "m/s²")?;
+        check_range("sim.touch_distance", self.touch_distance, 0.0, 0.1, "m")?;
+        let c = &self.contact;
+        check_range(
+            "sim.contact.allowed_penetration",
+            c.allowed_penetration,
+            0.0,
+            0.1,
+            "m",
+        )?;
+        check_range(
+            "sim.contact.max_corrective_velocity",
+            c.max_corrective_velocity,
+            0.0,
+            100.0,
+            "m/s",
+        )?;
+        check_positive(
+            "sim.contact.natural_frequency",
+            c.natural_frequency,
+            1e5,
+            "Hz",
+        )?;
+        check_range("sim.contact.damping_ratio", c.damping_ratio, 0.0, 1e3, "")?;
+        check_range(
+            "sim.contact.prediction_distance",
+            c.prediction_distance,
+            0.0,
+            1.0,
+            "m",
+        )
+    }
+
     /// The fast articulation: split wrist/finger multibodies with ball joints at the
     /// reference's physics step, dt 2.22 ms × 13 substeps (the reference's 0.03 s control step
     /// holds 13 whole steps, 28.9 ms), one solver iteration with 32 internal PGS passes (they
@@ -221,7 +328,8 @@ pub struct ContactReport {
     pub touching: Vec<bool>,
     /// Norm of the total contact impulse (normal and friction) on each contact link (N·s).
     pub impulse: Vec<f64>,
-    /// Whether the object touches the table (or the ground).
+    /// Whether the object touches the table box (the reference's slip contact counts the box
+    /// only, `dgrasp_test/Environment.hpp:703-727`; the ground does not count).
     pub object_touches_table: bool,
 }
 
@@ -291,9 +399,8 @@ pub struct HandWorld {
     /// The base pose given at the last reset (f64, as the caller gave it).
     base: Isometry3<f64>,
     kin: Kinematics,
-    limits: Vec<[f64; 2]>,
     table: RigidBodyHandle,
-    static_colliders: Vec<ColliderHandle>,
+    table_collider: ColliderHandle,
     object: Option<ObjectHandles>,
     collider_part: HashMap<ColliderHandle, usize>,
     targets: Vec<f64>,
@@ -367,7 +474,7 @@ impl HandWorld {
                 .translation(Vector::new(0.0, 0.0, -0.5))
                 .build(),
         );
-        let ground_collider = st.colliders.insert_with_parent(
+        st.colliders.insert_with_parent(
             ColliderBuilder::cuboid(50.0, 50.0, 0.5)
                 .friction(config.friction as f32)
                 .restitution(config.restitution as f32)
@@ -398,9 +505,8 @@ impl HandWorld {
             hand,
             base: Isometry3::identity(),
             kin: Kinematics::new(model),
-            limits: model.dof_limits(),
             table,
-            static_colliders: vec![table_collider, ground_collider],
+            table_collider,
             object: None,
             collider_part,
             targets: vec![0.0; num_dofs],
@@ -653,9 +759,11 @@ impl HandWorld {
         }
     }
 
-    /// Sets the PD position targets q_ref (model coordinates). Clipped to joint limits by the
-    /// caller (the limits themselves are enforced by the solver; the fast articulation's ball
-    /// joints have no solver limits and clamp their targets to the limits instead).
+    /// Sets the PD position targets q_ref (model coordinates), used as given: a caller that
+    /// wants them within the joint limits clips them (the task clips the policy's targets, as
+    /// the reference's `Environment.hpp` does). The reference articulation's revolute joints
+    /// have solver limits, so a target beyond one presses the joint against it; the fast
+    /// articulation's ball joints have none and follow such a target past the limit.
     pub fn set_targets(&mut self, targets: &[f64]) -> Result<(), SimError> {
         check_vector("target", targets, self.num_dofs)?;
         self.targets.copy_from_slice(targets);
@@ -697,10 +805,10 @@ impl HandWorld {
         self.gains
     }
 
-    /// Moves the table out of reach (evaluation), or back.
+    /// Lowers the table to [`LOWERED_TABLE_CENTER_Z`] (the stability test), or puts it back.
     pub fn set_table_lowered(&mut self, lowered: bool) {
         let z = if lowered {
-            LOWERED_TABLE_Z
+            LOWERED_TABLE_CENTER_Z
         } else {
             TABLE_CENTER[2]
         };
@@ -751,7 +859,7 @@ impl HandWorld {
     }
 
     /// Re-aims the implicit spring of every ball joint so that it pulls by E(e)·(e* − e): e the
-    /// joint's Euler angles now, e* the clamped target (plus feed-forward / kp), E the map from
+    /// joint's Euler angles now, e* the target (plus feed-forward / kp), E the map from
     /// Euler rates to the angular velocity the joint integrates. The implicit spring then
     /// integrates the reference's Euler-space PD (tracking measured equal to the reference).
     fn aim_ball_springs(&mut self) {
@@ -767,13 +875,12 @@ impl HandWorld {
             let mut err = Vector3::zeros();
             for k in 0..3 {
                 let d = ball.dofs[k];
-                let [lo, hi] = self.limits[d];
                 let ff = if kp > 0.0 {
                     self.feedforward[d] / kp
                 } else {
                     0.0
                 };
-                err[k] = self.targets[d].clamp(lo, hi) + ff - e[k];
+                err[k] = self.targets[d] + ff - e[k];
             }
             let pull = euler_rate_map(e) * err;
             let coords = joint.coords();
@@ -868,7 +975,7 @@ impl HandWorld {
             if let Some(&part) = self.collider_part.get(&other) {
                 self.contacts.touching[part] |= touching;
                 self.contacts.impulse[part] += impulse;
-            } else if self.static_colliders.contains(&other) && touching {
+            } else if other == self.table_collider && touching {
                 self.contacts.object_touches_table = true;
             }
         }
