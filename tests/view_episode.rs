@@ -163,3 +163,41 @@ fn check_glb(path: &Path, frames: usize) {
         assert!(["translation", "rotation"].contains(&c["target"]["path"].as_str().unwrap()));
     }
 }
+
+#[test]
+fn absurd_image_sizes_and_sampling_steps_are_refused_before_any_work() {
+    for (args, flag) in [
+        (
+            vec!["render", "x.npz", "--out", "/nonexistent/o", "--width", "0"],
+            "--width",
+        ),
+        (
+            vec![
+                "render",
+                "x.npz",
+                "--out",
+                "/nonexistent/o",
+                "--width",
+                "100000",
+                "--height",
+                "100000",
+            ],
+            "--width",
+        ),
+        (
+            vec![
+                "eval",
+                "--policy",
+                "gt-pd",
+                "--penetration-resolution-mm",
+                "0.001",
+            ],
+            "--penetration-resolution-mm",
+        ),
+    ] {
+        let out = cli_run::dgrasp(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(flag), "{args:?}: {err}");
+    }
+}

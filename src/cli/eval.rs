@@ -252,9 +252,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         labels = correct_labels(&model, &labels, data.as_deref(), &cfg)?;
     }
     let h = a.penetration_resolution_mm * 1e-3;
+    // The cost grows as h⁻³: below 0.25 mm one label takes minutes.
     anyhow::ensure!(
-        h > 0.0 && h.is_finite(),
-        "--penetration-resolution-mm: expected a positive number of millimetres, got {}",
+        (0.25..=20.0).contains(&a.penetration_resolution_mm),
+        "--penetration-resolution-mm: expected 0.25 to 20 millimetres, got {}",
         a.penetration_resolution_mm
     );
     let hand_solids = match &a.hand_meshes {

@@ -4,7 +4,7 @@
 use crate::data::objects::Catalogue;
 use crate::eval::recording::EpisodeRecord;
 use crate::sim::hand_model::HandModel;
-use crate::view::plot::{chart_grid, Series};
+use crate::view::plot::{chart_grid, Line, Series};
 use crate::view::raster::Camera;
 use crate::view::render::{contact_sheet, key_frames, render_frame};
 use crate::view::scene::EpisodeScene;
@@ -94,6 +94,28 @@ pub struct RenderArgs {
 
 /// Runs `dgrasp render`.
 pub fn render(a: RenderArgs) -> anyhow::Result<()> {
+    for (flag, v) in [("--width", a.width), ("--height", a.height)] {
+        anyhow::ensure!(
+            (16..=8192).contains(&v),
+            "{flag}: expected 16 to 8192 pixels, got {v}"
+        );
+    }
+    anyhow::ensure!(
+        (1..=64).contains(&a.sheet_frames),
+        "--sheet-frames: expected 1 to 64, got {}",
+        a.sheet_frames
+    );
+    anyhow::ensure!(
+        a.distance > 0.0 && a.distance <= 100.0,
+        "--distance: expected a positive distance up to 100 m, got {}",
+        a.distance
+    );
+    for (flag, v) in [
+        ("--azimuth-deg", a.azimuth_deg),
+        ("--elevation-deg", a.elevation_deg),
+    ] {
+        anyhow::ensure!(v.is_finite(), "{flag}: expected a finite angle, got {v}");
+    }
     let (file, scene) = a.source.load()?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", a.out.display()))?;
@@ -157,12 +179,31 @@ pub fn export_gltf(a: ExportGltfArgs) -> anyhow::Result<()> {
 /// Arguments of `dgrasp plot`.
 #[derive(clap::Args, Debug)]
 pub struct PlotArgs {
-    /// A run directory of `train-grasp` (reads its `metrics.csv`).
-    run_dir: PathBuf,
-    /// Output PNG (default: RUN_DIR/curves.png).
+    /// Run directories of `train-grasp` (their `metrics.csv`), or learning curves of
+    /// `benches/learn_curve.sh` (`curve.csv`); several are drawn into the same charts, one
+    /// colour each, labelled by their directory name.
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// Output PNG (default: the first run's directory, `curves.png`).
     #[arg(long)]
     out: Option<PathBuf>,
 }
+
+/// The learning-curve charts (`curve.csv` columns): title, x column, y column.
+const CURVE_CHARTS: &[(&str, &str, &str)] = &[
+    (
+        "train success / training min",
+        "train_minutes",
+        "train_success",
+    ),
+    (
+        "test success / training min",
+        "train_minutes",
+        "test_success",
+    ),
+    ("train success / env steps", "env_steps", "train_success"),
+    ("test success / env steps", "env_steps", "test_success"),
+];
 
 /// The columns plotted, in order, with their titles.
 const PLOTTED: &[(&str, &str)] = &[
@@ -211,30 +252,86 @@ pub fn read_metrics(path: &Path) -> anyhow::Result<Vec<(String, Vec<f64>)>> {
 
 /// Runs `dgrasp plot`.
 pub fn plot(a: PlotArgs) -> anyhow::Result<()> {
-    let cols = read_metrics(&a.run_dir.join("metrics.csv"))?;
-    let col = |name: &str| cols.iter().find(|c| c.0 == name).map(|c| &c.1);
-    let it = col("iteration").ok_or_else(|| {
-        anyhow::anyhow!(
-            "{}: no `iteration` column",
-            a.run_dir.join("metrics.csv").display()
-        )
-    })?;
-    let series: Vec<Series> = PLOTTED
-        .iter()
-        .filter_map(|(name, title)| {
-            col(name).map(|v| Series {
-                title: title.to_string(),
-                points: it.iter().copied().zip(v.iter().copied()).collect(),
-            })
+    let curves = a.runs.iter().all(|p| p.is_file());
+    anyhow::ensure!(
+        curves || a.runs.iter().all(|p| p.is_dir()),
+        "plot: give run directories or curve.csv files, not a mix (or a path that does not exist)"
+    );
+    // (label, columns) per input.
+    let mut inputs = Vec::new();
+    for p in &a.runs {
+        let file = if curves {
+            p.clone()
+        } else {
+            p.join("metrics.csv")
+        };
+        let dir = if curves {
+            p.parent()
+        } else {
+            Some(p.as_path())
+        };
+        let label = dir.and_then(|d| d.file_name()).map_or_else(
+            || p.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        let mut cols = read_metrics(&file)?;
+        let need = if curves { "train_seconds" } else { "iteration" };
+        let Some(x) = cols.iter().find(|c| c.0 == need).map(|c| c.1.clone()) else {
+            anyhow::bail!("{}: no `{need}` column", file.display());
+        };
+        if curves {
+            cols.push(("train_minutes".into(), x.iter().map(|s| s / 60.0).collect()));
+        }
+        inputs.push((label, cols));
+    }
+    let labelled = inputs.len() > 1;
+    let charts: Vec<(String, &str, &str)> = if curves {
+        CURVE_CHARTS
+            .iter()
+            .map(|(t, x, y)| (t.to_string(), *x, *y))
+            .collect()
+    } else {
+        PLOTTED
+            .iter()
+            .map(|(name, title)| (title.to_string(), "iteration", *name))
+            .collect()
+    };
+    let series: Vec<Series> = charts
+        .into_iter()
+        .filter_map(|(title, x, y)| {
+            let lines: Vec<Line> = inputs
+                .iter()
+                .filter_map(|(label, cols)| {
+                    let col = |name: &str| cols.iter().find(|c| c.0 == name).map(|c| &c.1);
+                    let (xs, ys) = (col(x)?, col(y)?);
+                    Some(Line {
+                        label: if labelled {
+                            label.clone()
+                        } else {
+                            String::new()
+                        },
+                        points: xs.iter().copied().zip(ys.iter().copied()).collect(),
+                    })
+                })
+                .collect();
+            (!lines.is_empty()).then_some(Series { title, lines })
         })
         .collect();
-    let out = a.out.unwrap_or_else(|| a.run_dir.join("curves.png"));
-    chart_grid(&series, 3, 360, 220).write_png(&out)?;
+    let first = &a.runs[0];
+    let out = a.out.unwrap_or_else(|| {
+        if curves {
+            first.with_file_name("curves.png")
+        } else {
+            first.join("curves.png")
+        }
+    });
+    let columns = if curves { 2 } else { 3 };
+    chart_grid(&series, columns, 360, 220).write_png(&out)?;
     eprintln!(
-        "wrote {} ({} charts, {} iterations)",
+        "wrote {} ({} charts, {} runs)",
         out.display(),
         series.len(),
-        it.len()
+        inputs.len()
     );
     Ok(())
 }

@@ -153,8 +153,13 @@ impl ArrayFile {
         })
     }
 
-    /// Parses npz bytes; `file` names the source in errors.
+    /// Parses npz bytes; `file` names the source in errors. The archive may decompress to at
+    /// most [`MAX_DECOMPRESSED_BYTES`].
     pub fn from_npz_bytes(bytes: &[u8], file: &str) -> Result<Self, ArrayError> {
+        Self::from_npz_bytes_within(bytes, file, MAX_DECOMPRESSED_BYTES)
+    }
+
+    fn from_npz_bytes_within(bytes: &[u8], file: &str, limit: u64) -> Result<Self, ArrayError> {
         let err = |field: &str, message: String| ArrayError {
             file: file.to_string(),
             field: field.to_string(),
@@ -163,6 +168,7 @@ impl ArrayFile {
         let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes))
             .map_err(|e| err("archive", format!("not a valid npz (zip) archive: {e}")))?;
         let mut arrays = BTreeMap::new();
+        let mut total = 0u64;
         for i in 0..zip.len() {
             let mut entry = zip
                 .by_index(i)
@@ -173,9 +179,18 @@ impl ArrayFile {
             };
             let name = name.to_string();
             let mut buf = Vec::new();
-            entry
+            let left = limit - total;
+            (&mut entry)
+                .take(left + 1)
                 .read_to_end(&mut buf)
                 .map_err(|e| err(&name, format!("cannot decompress: {e}")))?;
+            if buf.len() as u64 > left {
+                return Err(err(
+                    &name,
+                    format!("the archive decompresses to more than the {limit} bytes it may hold"),
+                ));
+            }
+            total += buf.len() as u64;
             let array = parse_npy(&buf).map_err(|m| err(&name, m))?;
             arrays.insert(name, array);
         }
@@ -244,17 +259,38 @@ fn stack_onto(
     Ok(())
 }
 
+/// The most an npz archive may decompress to (all members together): 512 MiB, far above any
+/// label or motion-target file (the largest reference file is a few MB), far below this
+/// machine's memory.
+pub const MAX_DECOMPRESSED_BYTES: u64 = 512 << 20;
+
 fn parse_npy(buf: &[u8]) -> Result<Array, String> {
     use npyz::{DType, TypeChar};
     let npy = npyz::NpyFile::new(buf).map_err(|e| format!("invalid npy header: {e}"))?;
-    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-    let count: usize = shape.iter().product();
+    let shape = npy
+        .shape()
+        .iter()
+        .map(|&d| usize::try_from(d).map_err(|_| format!("dimension {d} is too large")))
+        .collect::<Result<Vec<usize>, String>>()?;
+    let count = shape
+        .iter()
+        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+        .ok_or_else(|| format!("shape {shape:?}: the element count overflows"))?;
     let DType::Plain(ts) = npy.dtype() else {
         return Err(format!(
             "unsupported dtype {:?}: expected a plain numeric dtype",
             npy.dtype()
         ));
     };
+    // The data cannot be longer than the member: refuse a header that declares more before
+    // anything is allocated for it.
+    let needed = count.checked_mul(ts.num_bytes().unwrap_or(1));
+    if needed.is_none_or(|n| n > buf.len()) {
+        return Err(format!(
+            "shape {shape:?} of {ts} needs more bytes than the {}-byte member holds",
+            buf.len()
+        ));
+    }
     let data: Vec<f64> = match (ts.type_char(), ts.size_field()) {
         (TypeChar::Float, 8) => npy.into_vec::<f64>().map_err(|e| e.to_string())?,
         (TypeChar::Float, 4) => npy
@@ -377,6 +413,47 @@ mod tests {
         f.write_npz(&p, &["ids"]).unwrap();
         let back = ArrayFile::read(&p).unwrap();
         assert_eq!(back.arrays, f.arrays);
+    }
+
+    #[test]
+    fn headers_beyond_their_data_and_decompression_bombs_are_refused_before_allocating() {
+        // A 150-byte npy that declares 2³⁰ doubles: refused from its header.
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        let header = "{'descr': '<f8', 'fortran_order': False, 'shape': (1073741824,), }";
+        let pad = 64 - (10 + header.len() + 1) % 64;
+        let header = format!("{header}{}\n", " ".repeat(pad));
+        npy.extend((header.len() as u16).to_le_bytes());
+        npy.extend(header.as_bytes());
+        npy.extend([0u8; 8]);
+        let e = parse_npy(&npy).unwrap_err();
+        assert!(e.contains("needs more bytes"), "{e}");
+        // A shape whose element count overflows.
+        let header =
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (4294967296, 4294967296, 16), }";
+        let pad = 64 - (10 + header.len() + 1) % 64;
+        let header = format!("{header}{}\n", " ".repeat(pad));
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        npy.extend((header.len() as u16).to_le_bytes());
+        npy.extend(header.as_bytes());
+        let e = parse_npy(&npy).unwrap_err();
+        assert!(e.contains("overflows"), "{e}");
+        // 80 kB of zeros compress to a few hundred bytes: over a 4 kB limit, refused.
+        let mut f = ArrayFile::default();
+        f.arrays.insert(
+            "zeros".into(),
+            Array {
+                shape: vec![10_000],
+                data: vec![0.0; 10_000],
+            },
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("z.npz");
+        f.write_npz(&p, &[]).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        let e = ArrayFile::from_npz_bytes_within(&bytes, "z.npz", 4096).unwrap_err();
+        assert_eq!(e.field, "zeros");
+        assert!(e.message.contains("4096 bytes"), "{}", e.message);
+        assert!(ArrayFile::from_npz_bytes(&bytes, "z.npz").is_ok());
     }
 
     #[test]

@@ -20,6 +20,9 @@ pub struct TriMesh {
     pub triangles: Vec<[u32; 3]>,
 }
 
+/// Largest vertex coordinate a mesh may have (m).
+pub const MAX_MESH_COORDINATE: f64 = 10.0;
+
 /// An error reading or using a mesh, naming the file.
 #[derive(Debug, thiserror::Error)]
 #[error("{file}: {message}")]
@@ -114,6 +117,7 @@ impl TriMesh {
             vertices,
             triangles,
         };
+        mesh.check_coordinates(file)?;
         let extent = mesh.extent();
         if extent.iter().filter(|e| **e > 1e-9).count() < 3 {
             return Err(MeshError {
@@ -191,10 +195,29 @@ impl TriMesh {
         let triangles = (0..vertices.len() as u32 / 3)
             .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
             .collect();
-        Ok(Self {
+        let mesh = Self {
             vertices,
             triangles,
-        })
+        };
+        mesh.check_coordinates(file)?;
+        Ok(mesh)
+    }
+
+    /// Every vertex finite and within [`MAX_MESH_COORDINATE`] of the origin (a hand link or a
+    /// graspable object; larger values are a units error or a crafted file, and would size the
+    /// interpenetration grids beyond memory).
+    fn check_coordinates(&self, file: &str) -> Result<(), MeshError> {
+        for (i, v) in self.vertices.iter().enumerate() {
+            if v.iter().any(|c| !c.is_finite() || c.abs() > MAX_MESH_COORDINATE) {
+                return Err(MeshError {
+                    file: file.to_string(),
+                    message: format!(
+                        "vertex {i} at {v:?}: expected finite coordinates within ±{MAX_MESH_COORDINATE} m"
+                    ),
+                });
+            }
+        }
+        Ok(())
     }
 
     /// A closed box with half extents `h` centred at the origin (12 outward triangles).
@@ -355,4 +378,26 @@ pub fn object_spec(
         mass: object.mass,
         inertia,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vertices_far_away_or_not_finite_are_refused_in_obj_and_stl() {
+        let obj = |v: &str| format!("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 {v}\nf 1 2 3\nf 1 2 4\n");
+        assert!(TriMesh::parse_obj(&obj("0.1"), "ok.obj").is_ok());
+        let e = TriMesh::parse_obj(&obj("1e6"), "far.obj").unwrap_err();
+        assert!(e.file == "far.obj" && e.message.contains("vertex 3"), "{e}");
+        assert!(TriMesh::parse_obj(&obj("nan"), "nan.obj").is_err());
+        let stl = |z: &str| {
+            format!("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 {z}\nendloop\nendfacet\nendsolid t\n")
+        };
+        assert!(TriMesh::parse_stl(stl("0").as_bytes(), "ok.stl").is_ok());
+        for z in ["1e6", "nan", "inf"] {
+            let e = TriMesh::parse_stl(stl(z).as_bytes(), "bad.stl").unwrap_err();
+            assert!(e.message.contains("vertex 2"), "{z}: {e}");
+        }
+    }
 }

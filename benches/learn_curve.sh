@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# Time-to-hold: trains one object's training labels from random initialisation for a wall-clock
+# budget and, every N iterations, runs the stability test (the reference's protocol) on the
+# object's training labels and on its test labels. Writes OUT/curve.csv:
+#   iteration, train_seconds, env_steps, train_success, test_success
+# train_seconds counts training only (the evaluations are measurement, not learning).
+# Time-to-hold is the first row with train_success >= 0.8.
+#
+# Usage (from the repository root, after `cargo build --release`):
+#   benches/learn_curve.sh --out runs/curve-cracker --object 2 \
+#       --train-labels ../shared/data/labels/dexycb_train_labels.npz \
+#       --test-labels ../shared/data/labels/dexycb_test_labels.npz \
+#       [--budget-min 30] [--eval-every 10] [--threads 2] [-- train-grasp options, e.g. --set k=v]
+set -euo pipefail
+BIN=${DGRASP_BIN:-target/release/dgrasp}
+OUT="" OBJECT="" TRAIN="" TEST="" BUDGET_MIN=30 EVERY=10 THREADS=2
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) OUT=$2; shift 2 ;;
+    --object) OBJECT=$2; shift 2 ;;
+    --train-labels) TRAIN=$2; shift 2 ;;
+    --test-labels) TEST=$2; shift 2 ;;
+    --budget-min) BUDGET_MIN=$2; shift 2 ;;
+    --eval-every) EVERY=$2; shift 2 ;;
+    --threads) THREADS=$2; shift 2 ;;
+    --) shift; break ;;
+    *) echo "learn_curve.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+for v in OUT OBJECT TRAIN TEST; do
+  if [ -z "${!v}" ]; then echo "learn_curve.sh: --$(echo $v | tr A-Z a-z | sed 's/train/train-labels/;s/test/test-labels/') is required" >&2; exit 2; fi
+done
+[ -x "$BIN" ] || { echo "learn_curve.sh: $BIN not found (cargo build --release)" >&2; exit 2; }
+RUN="$OUT/run"
+mkdir -p "$OUT"
+CSV="$OUT/curve.csv"
+# The stability test's total success from eval's table (the row named "total", third column).
+success() { awk '$1 == "total" { print $3 }'; }
+if [ -f "$CSV" ] && [ "$(wc -l < "$CSV")" -gt 1 ]; then
+  IT=$(tail -n 1 "$CSV" | cut -d, -f1)
+  SPENT=$(tail -n 1 "$CSV" | cut -d, -f2)
+else
+  echo "iteration,train_seconds,env_steps,train_success,test_success" > "$CSV"
+  IT=0 SPENT=0
+fi
+BUDGET_S=$(awk -v m="$BUDGET_MIN" 'BEGIN { print m * 60 }')
+while awk -v s="$SPENT" -v b="$BUDGET_S" 'BEGIN { exit !(s < b) }'; do
+  IT=$((IT + EVERY))
+  T0=$(date +%s.%N)
+  if [ -d "$RUN/checkpoints" ]; then
+    "$BIN" train-grasp --resume "$RUN" --iterations "$IT" --threads "$THREADS" > "$OUT/train.log" 2>&1
+  else
+    "$BIN" train-grasp --labels "$TRAIN" --object "$OBJECT" --iterations "$IT" --threads "$THREADS" \
+      --set eval_every=0 --set checkpoint_every="$EVERY" --out "$RUN" "$@" > "$OUT/train.log" 2>&1
+  fi
+  T1=$(date +%s.%N)
+  SPENT=$(awk -v s="$SPENT" -v a="$T0" -v b="$T1" 'BEGIN { printf "%.1f", s + b - a }')
+  # The env_steps column of the last row of metrics.csv (found by its header name).
+  STEPS=$(awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "env_steps") c = i } END { print $c }' "$RUN/metrics.csv")
+  TR=$("$BIN" eval --policy "$RUN" --labels "$TRAIN" --object "$OBJECT" --threads "$THREADS" 2>/dev/null | success)
+  TE=$("$BIN" eval --policy "$RUN" --labels "$TEST" --object "$OBJECT" --threads "$THREADS" 2>/dev/null | success)
+  echo "$IT,$SPENT,$STEPS,$TR,$TE" | tee -a "$CSV"
+done
