@@ -208,7 +208,9 @@ impl TriMesh {
     /// interpenetration grids beyond memory).
     fn check_coordinates(&self, file: &str) -> Result<(), MeshError> {
         for (i, v) in self.vertices.iter().enumerate() {
-            if v.iter().any(|c| !c.is_finite() || c.abs() > MAX_MESH_COORDINATE) {
+            if v.iter()
+                .any(|c| !c.is_finite() || c.abs() > MAX_MESH_COORDINATE)
+            {
                 return Err(MeshError {
                     file: file.to_string(),
                     message: format!(

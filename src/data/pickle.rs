@@ -157,8 +157,18 @@ pub enum Value {
 
 enum Item {
     Mark,
-    Value(Value),
+    /// A value and its nesting depth (an upper bound: 1 + the deepest value an opcode took off
+    /// the stack to make or change it).
+    Value(Value, u32),
 }
+
+/// Deepest nesting of containers a pickle may build (the release's label files nest 3 deep).
+/// Deeper values would overflow the stack when dropped or printed.
+pub const MAX_DEPTH: u32 = 100;
+
+/// Bytes that memo lookups may copy in all, beyond 16 × the file's own size: a few hundred
+/// kilobytes of memo references must not grow into gigabytes.
+const MEMO_COPY_ALLOWANCE: usize = 1 << 20;
 
 struct Reader<'a> {
     bytes: &'a [u8],
@@ -166,8 +176,24 @@ struct Reader<'a> {
     op_offset: usize,
     op: u8,
     stack: Vec<Item>,
-    memo: std::collections::HashMap<u32, Value>,
+    memo: std::collections::HashMap<u32, (Value, u32)>,
     torch: bool,
+    /// Deepest value taken off the stack by the current opcode.
+    popped_depth: u32,
+    /// Bytes copied by memo lookups so far, and the most they may copy.
+    memo_copied: usize,
+    memo_budget: usize,
+}
+
+/// Bytes a memo lookup copies (an estimate for the budget; containers are never copied).
+fn copy_size(v: &Value) -> usize {
+    match v {
+        Value::Str(s) => s.len(),
+        Value::Bytes(b) => b.len(),
+        Value::Tensor(t) => 8 * (t.shape.len() + t.stride.len()) + t.key.len(),
+        Value::TorchStorage(key, _, _) => key.len() + 16,
+        _ => 16,
+    }
 }
 
 /// Parses a joblib pickle and returns its top-level value.
@@ -189,6 +215,9 @@ fn parse(bytes: &[u8], torch: bool) -> Result<Value, PickleError> {
         stack: Vec::new(),
         memo: Default::default(),
         torch,
+        popped_depth: 0,
+        memo_copied: 0,
+        memo_budget: bytes.len().saturating_mul(16) + MEMO_COPY_ALLOWANCE,
     };
     r.run()
 }
@@ -242,12 +271,15 @@ impl Reader<'_> {
     }
 
     fn push(&mut self, v: Value) {
-        self.stack.push(Item::Value(v));
+        self.stack.push(Item::Value(v, self.popped_depth + 1));
     }
 
     fn pop(&mut self) -> Result<Value, PickleError> {
         match self.stack.pop() {
-            Some(Item::Value(v)) => Ok(v),
+            Some(Item::Value(v, d)) => {
+                self.popped_depth = self.popped_depth.max(d);
+                Ok(v)
+            }
             Some(Item::Mark) => self.fail("expected a value on the stack, found a mark"),
             None => self.fail("stack is empty"),
         }
@@ -255,7 +287,7 @@ impl Reader<'_> {
 
     fn top_mut(&mut self) -> Result<&mut Value, PickleError> {
         match self.stack.last_mut() {
-            Some(Item::Value(v)) => Ok(v),
+            Some(Item::Value(v, _)) => Ok(v),
             _ => Err(PickleError {
                 offset: self.op_offset,
                 opcode: Some(self.op),
@@ -270,13 +302,19 @@ impl Reader<'_> {
         };
         let items = self.stack.split_off(m + 1);
         self.stack.pop();
-        Ok(items
+        let mut deepest = self.popped_depth;
+        let values = items
             .into_iter()
             .map(|i| match i {
-                Item::Value(v) => v,
+                Item::Value(v, d) => {
+                    deepest = deepest.max(d);
+                    v
+                }
                 Item::Mark => unreachable!("marks above the last mark cannot exist"),
             })
-            .collect())
+            .collect();
+        self.popped_depth = deepest;
+        Ok(values)
     }
 
     fn pop_n(&mut self, n: usize) -> Result<Vec<Value>, PickleError> {
@@ -290,7 +328,7 @@ impl Reader<'_> {
 
     fn memo_put(&mut self, key: u32) -> Result<(), PickleError> {
         let v = match self.stack.last() {
-            Some(Item::Value(v)) => v.clone(),
+            Some(Item::Value(v, d)) => (v.clone(), *d),
             _ => return self.fail("nothing to memoise"),
         };
         self.memo.insert(key, v);
@@ -299,14 +337,21 @@ impl Reader<'_> {
 
     fn memo_get(&mut self, key: u32) -> Result<(), PickleError> {
         match self.memo.get(&key) {
-            Some(Value::Dict(_) | Value::List(_) | Value::Tuple(_) | Value::Array(_)) => {
-                self.fail(format!(
+            Some((Value::Dict(_) | Value::List(_) | Value::Tuple(_) | Value::Array(_), _)) => self
+                .fail(format!(
                     "memo key {key} refers to a container: shared containers are not supported"
-                ))
-            }
-            Some(v) => {
-                let v = v.clone();
-                self.push(v);
+                )),
+            Some((v, d)) => {
+                let (v, d) = (v.clone(), *d);
+                self.memo_copied = self.memo_copied.saturating_add(copy_size(&v));
+                if self.memo_copied > self.memo_budget {
+                    return self.fail(format!(
+                        "memo lookups copy more than {} bytes for a {}-byte file",
+                        self.memo_budget,
+                        self.bytes.len()
+                    ));
+                }
+                self.stack.push(Item::Value(v, d));
                 Ok(())
             }
             None => self.fail(format!("memo key {key} was never stored")),
@@ -329,6 +374,7 @@ impl Reader<'_> {
             };
             self.op = op;
             self.pos += 1;
+            self.popped_depth = 0;
             match op {
                 0x80 => {
                     let p = self.u8()?;
@@ -502,7 +548,26 @@ impl Reader<'_> {
                 }
                 _ => return self.fail("opcode not in the supported pickle subset"),
             }
+            self.bound_depth()?;
         }
+    }
+
+    /// After an opcode: a value it changed in place (APPEND, SETITEM, BUILD, …) is at least
+    /// one deeper than what it took off the stack; no value may nest deeper than
+    /// [`MAX_DEPTH`].
+    fn bound_depth(&mut self) -> Result<(), PickleError> {
+        let popped = self.popped_depth;
+        if let Some(Item::Value(_, d)) = self.stack.last_mut() {
+            if popped > 0 {
+                *d = (*d).max(popped + 1);
+            }
+            if *d > MAX_DEPTH {
+                return self.fail(format!(
+                    "values nest more than {MAX_DEPTH} deep: expected a label file or a checkpoint"
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn dict_insert(&mut self, items: Vec<Value>) -> Result<(), PickleError> {
@@ -749,6 +814,33 @@ fn decode(dt: &Dtype, bytes: &[u8]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn deep_nesting_and_memo_amplification_are_errors_not_crashes() {
+        // 200,000 nested one-tuples: (((…(7,)…),),) — refused at MAX_DEPTH, no stack overflow.
+        let mut s = vec![0x80, 3, b'K', 7];
+        s.extend(std::iter::repeat_n(0x85u8, 200_000));
+        s.push(b'.');
+        let e = parse_joblib(&s).unwrap_err();
+        assert!(e.message.contains("nest more than"), "{e}");
+        // A depth within the limit parses.
+        let mut ok = vec![0x80, 3, b'K', 7];
+        ok.extend(std::iter::repeat_n(0x85u8, 50));
+        ok.push(b'.');
+        assert!(parse_joblib(&ok).is_ok());
+        // A 64 kB string memoised once and fetched 40,000 times in a list: 2.6 GB of copies
+        // from a 150 kB file, refused once the copies pass 16 × the file.
+        let mut s = vec![0x80, 3, b']', b'(', b'X'];
+        s.extend((65_536u32).to_le_bytes());
+        s.extend(std::iter::repeat_n(b'x', 65_536));
+        s.extend([b'q', 0]);
+        for _ in 0..40_000 {
+            s.extend([b'h', 0]);
+        }
+        s.extend([b'e', b'.']);
+        let e = parse_joblib(&s).unwrap_err();
+        assert!(e.message.contains("memo lookups copy more than"), "{e}");
+    }
 
     /// A hand-assembled joblib stream: {'a': int32 array [1, -2], 'b': 7}.
     fn tiny_stream() -> Vec<u8> {

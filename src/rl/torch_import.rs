@@ -37,8 +37,7 @@ pub fn read_torch_tensors(path: &Path) -> anyhow::Result<HashMap<String, TensorD
         .map(str::to_string)
         .ok_or_else(|| anyhow::anyhow!("{file}: no data.pkl inside, expected a torch.save zip"))?;
     let prefix = pkl_name.trim_end_matches("data.pkl").to_string();
-    let mut pkl = Vec::new();
-    zip.by_name(&pkl_name)?.read_to_end(&mut pkl)?;
+    let pkl = read_member(&mut zip, &pkl_name).map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
     let top = parse_torch(&pkl).map_err(|e| anyhow::anyhow!("{file}: {pkl_name}: {e}"))?;
     let Value::Dict(groups) = top else {
         anyhow::bail!("{file}: {pkl_name}: expected a dict of state dicts at the top");
@@ -53,10 +52,8 @@ pub fn read_torch_tensors(path: &Path) -> anyhow::Result<HashMap<String, TensorD
                 continue;
             };
             let storage = format!("{prefix}data/{}", t.key);
-            let mut raw = Vec::new();
-            zip.by_name(&storage)
-                .map_err(|e| anyhow::anyhow!("{file}: {storage}: {e}"))?
-                .read_to_end(&mut raw)?;
+            let raw =
+                read_member(&mut zip, &storage).map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
             let values = tensor_values(&t, &raw)
                 .map_err(|m| anyhow::anyhow!("{file}: {group}.{name}: {m}"))?;
             out.insert(
@@ -71,9 +68,79 @@ pub fn read_torch_tensors(path: &Path) -> anyhow::Result<HashMap<String, TensorD
     Ok(out)
 }
 
-/// The values of tensor `t` from its storage bytes (row-major, any strides).
+/// The most one member of a checkpoint zip may decompress to (256 MiB; a released policy's
+/// largest storage is under 1 MB).
+const MAX_MEMBER_BYTES: u64 = 256 << 20;
+
+/// The most elements one tensor may have (2²⁸, 2 GB of f64).
+const MAX_TENSOR_ELEMENTS: usize = 1 << 28;
+
+/// Reads member `name` of the zip, refusing one that decompresses past [`MAX_MEMBER_BYTES`].
+fn read_member(
+    zip: &mut zip::ZipArchive<std::io::Cursor<Vec<u8>>>,
+    name: &str,
+) -> Result<Vec<u8>, String> {
+    let entry = zip.by_name(name).map_err(|e| format!("{name}: {e}"))?;
+    let mut out = Vec::new();
+    entry
+        .take(MAX_MEMBER_BYTES + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("{name}: cannot decompress: {e}"))?;
+    if out.len() as u64 > MAX_MEMBER_BYTES {
+        return Err(format!(
+            "{name}: decompresses to more than {MAX_MEMBER_BYTES} bytes"
+        ));
+    }
+    Ok(out)
+}
+
+/// The values of tensor `t` from its storage bytes (row-major, any strides). The view must lie
+/// inside the storage (checked before anything is allocated).
 fn tensor_values(t: &TorchTensor, raw: &[u8]) -> Result<Vec<f64>, String> {
     let size = t.dtype.size;
+    if t.shape.len() != t.stride.len() {
+        return Err(format!(
+            "{} dimensions but {} strides",
+            t.shape.len(),
+            t.stride.len()
+        ));
+    }
+    let n = t
+        .shape
+        .iter()
+        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+        .filter(|&n| n <= MAX_TENSOR_ELEMENTS)
+        .ok_or_else(|| {
+            format!(
+                "shape {:?}: more than {MAX_TENSOR_ELEMENTS} elements",
+                t.shape
+            )
+        })?;
+    if n > 0 {
+        // The last element the view reaches: offset + Σ (len − 1) · stride.
+        let last = t
+            .shape
+            .iter()
+            .zip(&t.stride)
+            .try_fold(t.offset, |acc, (&len, &stride)| {
+                (len - 1)
+                    .checked_mul(stride)
+                    .and_then(|x| acc.checked_add(x))
+            });
+        let fits = last
+            .and_then(|l| l.checked_add(1))
+            .and_then(|e| e.checked_mul(size))
+            .is_some_and(|bytes| bytes <= raw.len());
+        if !fits {
+            return Err(format!(
+                "shape {:?} with strides {:?} at offset {} reaches past the storage of {} bytes",
+                t.shape,
+                t.stride,
+                t.offset,
+                raw.len()
+            ));
+        }
+    }
     let read = |i: usize| -> Result<f64, String> {
         let b = raw
             .get(i * size..(i + 1) * size)
@@ -201,6 +268,40 @@ mod tests {
         let w = &t["g/w"];
         assert_eq!(w.shape, vec![2, 3]);
         assert_eq!(w.values, vec![0.0, 2.0, 4.0, 1.0, 3.0, 5.0]);
+    }
+
+    #[test]
+    fn tensor_views_past_their_storage_or_overflowing_are_refused_before_allocating() {
+        let dtype = crate::data::pickle::Dtype {
+            kind: b'f',
+            size: 8,
+            little_endian: true,
+        };
+        let view = |shape: Vec<usize>, stride: Vec<usize>| TorchTensor {
+            key: "0".into(),
+            dtype,
+            offset: 0,
+            shape,
+            stride,
+        };
+        let raw = [0u8; 48];
+        assert_eq!(
+            tensor_values(&view(vec![2, 3], vec![3, 1]), &raw)
+                .unwrap()
+                .len(),
+            6
+        );
+        for (shape, stride) in [
+            (vec![1 << 40, 1 << 40], vec![1, 1]),
+            (vec![1000], vec![1]),
+            (vec![2, 3], vec![usize::MAX, 1]),
+            (vec![2], vec![1, 1]),
+        ] {
+            assert!(
+                tensor_values(&view(shape.clone(), stride), &raw).is_err(),
+                "{shape:?}"
+            );
+        }
     }
 
     #[test]
