@@ -107,3 +107,39 @@ fn unseen_object_splits_hold_out_exactly_their_three_objects() {
     }
     assert!(splits.apply("nope", &all).is_err());
 }
+
+#[test]
+fn the_ho3d_contactopt_pickles_read_with_their_frame_lists() {
+    let Some(data) = common::data_dir("the_hoi3d_contactopt_pickles_read_with_their_frame_lists")
+    else {
+        return;
+    };
+    for (name, count) in [("contact_opt_train", 180), ("contact_opt_test", 90)] {
+        let pkl = LabelSet::load(&data.join(format!("dgrasp-original/{name}.pkl"))).unwrap();
+        let npz = LabelSet::load(&data.join(format!("labels/{name}.npz"))).unwrap();
+        assert_eq!(pkl.labels.len(), count, "{name}");
+        assert_eq!(
+            pkl.object_ids(),
+            vec![2, 3, 5, 9, 10, 12, 14, 15, 17],
+            "{name}: the nine HO3D objects"
+        );
+        // The pickle's frame list is kept per label; everything else equals the npz.
+        assert!(pkl.labels.iter().all(|l| l.origin.is_some()), "{name}");
+        assert!(npz.labels.iter().all(|l| l.origin.is_none()), "{name}");
+        // The pickle lists objects in its dict's order, the npz by id: compare per object.
+        for id in npz.object_ids() {
+            let of = |set: &LabelSet| -> Vec<_> {
+                set.labels
+                    .iter()
+                    .filter(|l| l.object.id == id)
+                    .cloned()
+                    .map(|mut l| {
+                        l.origin = None;
+                        l
+                    })
+                    .collect()
+            };
+            assert!(of(&pkl) == of(&npz), "{name}: object {id} differs");
+        }
+    }
+}

@@ -56,6 +56,10 @@ pub struct ArrayFile {
     pub file: String,
     /// Arrays by name.
     pub arrays: BTreeMap<String, Array>,
+    /// Lists of strings (or integers, written as decimals) by name: label metadata, e.g. the
+    /// HO3D frames of the ContactOpt pickles' `train_list` / `test_list`, stacked over objects
+    /// like the arrays.
+    pub texts: BTreeMap<String, Vec<String>>,
 }
 
 impl ArrayFile {
@@ -98,6 +102,7 @@ impl ArrayFile {
             return Err(err("top-level value is not a dict".into()));
         };
         let mut arrays = BTreeMap::new();
+        let mut texts: BTreeMap<String, Vec<String>> = BTreeMap::new();
         let mut ids: Vec<f64> = Vec::new();
         for (key, value) in top {
             match (key, value) {
@@ -107,10 +112,27 @@ impl ArrayFile {
                 (Value::Int(id), Value::Dict(fields)) => {
                     let mut rows = None;
                     for (k, v) in fields {
-                        let (Value::Str(name), Value::Array(a)) = (k, v) else {
-                            return Err(err(format!(
-                                "object {id}: expected string keys with array values"
-                            )));
+                        let (name, a) = match (k, v) {
+                            (Value::Str(name), Value::Array(a)) => (name, a),
+                            (Value::Str(name), Value::List(items)) => {
+                                let strings = items
+                                    .into_iter()
+                                    .map(|i| match i {
+                                        Value::Str(s) => Ok(s),
+                                        Value::Int(k) => Ok(k.to_string()),
+                                        other => Err(err(format!(
+                                            "object {id}: {name}: expected a list of strings or integers, found {other:?}"
+                                        ))),
+                                    })
+                                    .collect::<Result<Vec<String>, ArrayError>>()?;
+                                texts.entry(name).or_default().extend(strings);
+                                continue;
+                            }
+                            _ => {
+                                return Err(err(format!(
+                                    "object {id}: expected string keys with array or string-list values"
+                                )))
+                            }
                         };
                         if *rows.get_or_insert(a.rows()) != a.rows() {
                             return Err(ArrayError {
@@ -150,6 +172,7 @@ impl ArrayFile {
         Ok(Self {
             file: file.to_string(),
             arrays,
+            texts,
         })
     }
 
@@ -197,6 +220,7 @@ impl ArrayFile {
         Ok(Self {
             file: file.to_string(),
             arrays,
+            texts: BTreeMap::new(),
         })
     }
 

@@ -101,6 +101,9 @@ pub struct GraspLabel {
     pub object: LabelObject,
     /// The schema the label came from.
     pub source: LabelSource,
+    /// What the label was made from, where the file says (the HO3D frame of a ContactOpt
+    /// label, from the release pickles' `train_list` / `test_list`).
+    pub origin: Option<String>,
 }
 
 impl GraspLabel {
@@ -236,6 +239,7 @@ impl LabelSet {
                     dims.row(i),
                 )?,
                 source: LabelSource::MotionCapture,
+                origin: None,
             });
         }
         Ok(Self {
@@ -254,6 +258,11 @@ impl LabelSet {
         let dims = arrays.get_shaped("obj_dim", n, 3)?;
         let kind = arrays.get_shaped("obj_type", n, 1)?;
         let ids = arrays.get_shaped("label_object_id", n, 1)?;
+        // One name per label (ContactOpt's train_list / test_list), when the file has them.
+        let origins = ["train_list", "test_list"]
+            .iter()
+            .filter_map(|k| arrays.texts.get(*k))
+            .find(|t| t.len() == n);
         let mut labels = Vec::with_capacity(n);
         for i in 0..n {
             let object = label_object(
@@ -295,6 +304,7 @@ impl LabelSet {
                 initial_qpos,
                 object,
                 source: LabelSource::Synthesised,
+                origin: origins.and_then(|o| o.get(i).cloned()),
             });
         }
         Ok(Self {
