@@ -121,17 +121,17 @@ impl Default for ContactSolverConfig {
 }
 
 impl ContactSolverConfig {
-    /// Contacts stiff enough for the hand's gram-scale finger links, the fast articulation's
-    /// default: natural frequency 100 Hz and damping ratio 5, the rest rapier's. rapier's contact
-    /// spring is mass-scaled (stiffness ≈ effective mass × (2π f)²), so at its 30 Hz a 3 g
-    /// fingertip yields ≈ 110 N/m and sinks about a centimetre per newton of grip; at 100 Hz ≈ 1,200
-    /// N/m. Measured (`docs/RESULTS.md`, session 5): GT+PD holds 0.410 of the DexYCB training labels
-    /// against 0.274 with rapier's values (peak of a sweep over 30–1,000 Hz), and grasp policies
-    /// learn to hold (tomato can 0.048 → 0.857 of its training labels in 90 iterations), which
-    /// they do not with rapier's.
-    pub fn grasp() -> Self {
+    /// The fast articulation's default contact spring, calibrated on GT+PD against the paper's
+    /// baselines on all three label sources: natural frequency 40 Hz and damping ratio 5, the
+    /// rest rapier's. rapier's contact spring is mass-scaled (stiffness ≈ effective mass ×
+    /// (2π f)²): at its 30 Hz a 3 g fingertip yields ≈ 110 N/m, at 40 Hz ≈ 190 N/m, at 100 Hz
+    /// ≈ 1,200 N/m. Measured (`docs/RESULTS.md`, GT+PD calibration, 2026-12-15): at 40 Hz GT+PD
+    /// holds 0.351 / 0.416 (DexYCB MC train / test), 0.253 / 0.295 (GraspTTA), 0.711 / 0.700
+    /// (HO3D ContactOpt) against the paper's 0.31 / 0.35, 0.25 / 0.24, 0.67 / 0.60, in the
+    /// paper's order; at 100 Hz the MC labels hold 0.423 / 0.480, at 30 Hz 0.279.
+    pub fn calibrated() -> Self {
         Self {
-            natural_frequency: 100.0,
+            natural_frequency: 40.0,
             damping_ratio: 5.0,
             ..Self::default()
         }
@@ -252,15 +252,13 @@ impl SimConfig {
     /// The fast articulation: split wrist/finger multibodies with ball joints at the
     /// reference's physics step, dt 2.22 ms × 13 substeps (the reference's 0.03 s control step
     /// holds 13 whole steps, 28.9 ms), one solver iteration with 32 internal PGS passes (they
-    /// keep the finger welds tight without rebuilding mass matrices), and the stiffer finger
-    /// contacts of [`ContactSolverConfig::grasp`]. At this step with rapier's contact settings
-    /// GT+PD holds the labels about as often as the paper reports, at 5 ms × 6 (2.2× faster)
-    /// markedly fewer, with the stiffer contacts more (`docs/sim-design.md`).
+    /// keep the finger welds tight without rebuilding mass matrices), and the calibrated
+    /// contact spring of [`ContactSolverConfig::calibrated`].
     pub fn fast() -> Self {
         Self {
             articulation: ArticulationKind::Fast,
             internal_pgs_iterations: 32,
-            contact: ContactSolverConfig::grasp(),
+            contact: ContactSolverConfig::calibrated(),
             ..Self::reference()
         }
     }
