@@ -277,3 +277,37 @@ fn physical_settings_out_of_range_are_refused_naming_the_key() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("dtt"));
 }
+
+#[test]
+fn a_policy_shorter_than_its_layout_and_zero_counts_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("cut");
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pretrained/demo");
+    std::fs::copy(src.join("config.json"), dir.join("config.json")).unwrap();
+    let mut policy: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(src.join("policy.json")).unwrap()).unwrap();
+    policy["params"].as_array_mut().unwrap().truncate(100);
+    std::fs::write(dir.join("policy.json"), policy.to_string()).unwrap();
+    let out = dgrasp([
+        std::ffi::OsString::from("eval"),
+        "--policy".into(),
+        dir.clone().into(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("policy.json") && err.contains("parameters"),
+        "{err}"
+    );
+    let out = dgrasp([
+        std::ffi::OsString::from("train-grasp"),
+        "--envs-per-label".into(),
+        "0".into(),
+        "--out".into(),
+        tmp.path().join("never").into(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("envs_per_label"), "{err}");
+}
