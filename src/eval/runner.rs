@@ -82,12 +82,11 @@ pub(crate) fn new_records(venv: &VecEnv, label_of: &impl Fn(usize) -> usize) -> 
 
 /// The stability test under `protocol`: `protocol.grasp_steps` of grasp phase (for GT+PD the
 /// settle, [`GT_PD_SETTLE_STEPS`] by [`StabilityProtocol::with_grasp_steps`]), then
-/// `protocol.test_steps` in
-/// test mode, scored as `dgrasp_test/runner.py` scores them; one result per environment,
-/// `label_of(env)` naming its label index. With `probe`, the interpenetration at the end of the
-/// grasp phase is measured, and for GT+PD also at the label pose before any step (else it is
-/// reported as NaN). With `record`, every control step of
-/// every episode is recorded.
+/// `protocol.test_steps` in test mode, scored as `dgrasp_test/runner.py` scores them; one result
+/// per environment, `label_of(env)` naming its label index. With `probe`, the interpenetration
+/// at the end of the grasp phase is measured, and for GT+PD also at the label pose before any
+/// step (else it is reported as NaN). With `record`, every control step of every episode is
+/// recorded.
 pub fn grasp_stability(
     venv: &mut VecEnv,
     controller: &Controller,
@@ -105,7 +104,6 @@ pub fn grasp_stability(
         (Controller::HoldLabel, Some(p)) => measure_all(venv, p),
         _ => vec![Interpenetration::NOT_MEASURED; n],
     };
-    let grasp_steps = protocol.grasp_steps;
     let mut records = if record {
         new_records(venv, &label_of)
     } else {
@@ -115,7 +113,7 @@ pub fn grasp_stability(
         record_step(venv, &mut records);
     }
     let mut obs = Vec::new();
-    for _ in 0..grasp_steps {
+    for _ in 0..protocol.grasp_steps {
         venv.observe(&mut obs);
         let a = controller.act(&obs, n);
         venv.step(&a)?;
