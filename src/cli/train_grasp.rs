@@ -281,6 +281,7 @@ fn refuse_resume_conflicts(args: &TrainGraspArgs) -> anyhow::Result<()> {
         ("--object", args.object.is_some()),
         ("--data", args.data.is_some()),
         ("--out", args.out.is_some()),
+        ("--from", args.from.is_some()),
     ]
     .iter()
     .filter(|(_, given)| *given)
