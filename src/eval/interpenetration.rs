@@ -323,41 +323,7 @@ impl HandSolids {
         object_pose: &Isometry3<f64>,
         h: f64,
     ) -> f64 {
-        let posed = self.posed_in(link_poses, object_pose);
-        let (olo, ohi) = object.bounds();
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in &posed {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p.lo[a]);
-                hi[a] = hi[a].max(p.hi[a]);
-            }
-        }
-        for a in 0..3 {
-            lo[a] = lo[a].max(olo[a]);
-            hi[a] = hi[a].min(ohi[a]);
-            if hi[a] <= lo[a] {
-                return 0.0;
-            }
-        }
-        let n = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / h).ceil() as usize);
-        let mut count = 0usize;
-        for i in 0..n[0] {
-            let x = lo[0] + (i as f64 + 0.5) * h;
-            for j in 0..n[1] {
-                let y = lo[1] + (j as f64 + 0.5) * h;
-                for k in 0..n[2] {
-                    let p = Point3::new(x, y, lo[2] + (k as f64 + 0.5) * h);
-                    if !object.contains(&p) {
-                        continue;
-                    }
-                    if posed.iter().any(|s| s.contains(&p)) {
-                        count += 1;
-                    }
-                }
-            }
-        }
-        count as f64 * h.powi(3)
+        volume_of(&self.posed_in(link_poses, object_pose), object, h)
     }
 
     /// The literature's interpenetration (m³): the object's surface voxel centres `centres`
@@ -370,12 +336,7 @@ impl HandSolids {
         object_pose: &Isometry3<f64>,
         pitch: f64,
     ) -> f64 {
-        let posed = self.posed_in(link_poses, object_pose);
-        let inside = centres
-            .iter()
-            .filter(|p| posed.iter().any(|s| s.contains(p)))
-            .count();
-        inside as f64 * pitch.powi(3)
+        surface_voxels_of(&self.posed_in(link_poses, object_pose), centres, pitch)
     }
 
     /// Every part placed in the frame of the object at `object_pose`, links at `link_poses`.
@@ -399,6 +360,53 @@ impl HandSolids {
             })
             .collect()
     }
+}
+
+/// Volume (m³) of the union of `posed` (object frame) inside `object`, counted at spacing `h`.
+fn volume_of(posed: &[PosedSolid], object: &Solid, h: f64) -> f64 {
+    let (olo, ohi) = object.bounds();
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in posed {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p.lo[a]);
+            hi[a] = hi[a].max(p.hi[a]);
+        }
+    }
+    for a in 0..3 {
+        lo[a] = lo[a].max(olo[a]);
+        hi[a] = hi[a].min(ohi[a]);
+        if hi[a] <= lo[a] {
+            return 0.0;
+        }
+    }
+    let n = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / h).ceil() as usize);
+    let mut count = 0usize;
+    for i in 0..n[0] {
+        let x = lo[0] + (i as f64 + 0.5) * h;
+        for j in 0..n[1] {
+            let y = lo[1] + (j as f64 + 0.5) * h;
+            for k in 0..n[2] {
+                let p = Point3::new(x, y, lo[2] + (k as f64 + 0.5) * h);
+                if !object.contains(&p) {
+                    continue;
+                }
+                if posed.iter().any(|s| s.contains(&p)) {
+                    count += 1;
+                }
+            }
+        }
+    }
+    count as f64 * h.powi(3)
+}
+
+/// The `centres` (object frame) inside the union of `posed`, as a volume: count × `pitch`³ (m³).
+fn surface_voxels_of(posed: &[PosedSolid], centres: &[Point3<f64>], pitch: f64) -> f64 {
+    let inside = centres
+        .iter()
+        .filter(|p| posed.iter().any(|s| s.contains(p)))
+        .count();
+    inside as f64 * pitch.powi(3)
 }
 
 /// Both measures of one pose (cm³).
@@ -438,9 +446,10 @@ impl InterpenetrationProbe {
         let mut solids = HashMap::new();
         for o in objects {
             if let std::collections::hash_map::Entry::Vacant(e) = solids.entry(o.id) {
-                let centres =
-                    surface_voxel_centres(&object_surface(o, data_dir)?, SURFACE_VOXEL_PITCH_M);
-                e.insert((object_solid(o, data_dir, resolution)?, centres));
+                let mesh = full_resolution_mesh(o, data_dir)?;
+                let solid = object_solid(o, mesh.as_ref(), resolution)?;
+                let centres = object_surface_voxels(o, mesh.as_ref(), SURFACE_VOXEL_PITCH_M);
+                e.insert((solid, centres));
             }
         }
         Ok(Self {
@@ -466,55 +475,62 @@ impl InterpenetrationProbe {
             Translation3::new(o[0], o[1], o[2]),
             quat_from_wxyz([o[3], o[4], o[5], o[6]]),
         );
+        let posed = self.hand.posed_in(link_poses, &pose);
         Interpenetration {
-            surface_voxels_cm3: self.hand.surface_voxels_inside(
-                link_poses,
-                centres,
-                &pose,
-                SURFACE_VOXEL_PITCH_M,
-            ) * 1e6,
-            volume_cm3: self
-                .hand
-                .volume_inside(link_poses, solid, &pose, self.resolution)
-                * 1e6,
+            surface_voxels_cm3: surface_voxels_of(&posed, centres, SURFACE_VOXEL_PITCH_M) * 1e6,
+            volume_cm3: volume_of(&posed, solid, self.resolution) * 1e6,
         }
     }
 }
 
-/// The object's surface for the surface-voxel metric: the explicit mesh of a user object, else
-/// the full-resolution YCB mesh `data_dir/ycb/<name>/textured_meshlab.obj` when it exists (also
-/// for objects simulated as primitives: the literature measures the real mesh), else the
-/// primitive's own surface.
-pub fn object_surface(object: &LabelObject, data_dir: Option<&Path>) -> Result<TriMesh, MeshError> {
-    let ycb = data_dir.map(|d| {
-        d.join("ycb")
-            .join(&object.name)
-            .join("textured_meshlab.obj")
-    });
+/// The object's full-resolution mesh, read once for both measures: the explicit mesh of a user
+/// object, else `data_dir/ycb/<name>/textured_meshlab.obj` — required for mesh objects, used
+/// when it exists for objects simulated as primitives (the literature measures the real mesh).
+/// `None`: a primitive without a mesh file, or no data directory.
+fn full_resolution_mesh(
+    object: &LabelObject,
+    data_dir: Option<&Path>,
+) -> Result<Option<TriMesh>, MeshError> {
     if let Some(p) = &object.mesh {
-        return TriMesh::read_obj(p);
+        return TriMesh::read_obj(p).map(Some);
     }
-    if let Some(p) = ycb.filter(|p| p.is_file()) {
-        return TriMesh::read_obj(&p);
-    }
-    let d = object.dims;
+    let Some(dir) = data_dir else {
+        return Ok(None);
+    };
+    let path = dir
+        .join("ycb")
+        .join(&object.name)
+        .join("textured_meshlab.obj");
     match object.collision {
-        CollisionKind::Cylinder => Ok(TriMesh::cylinder(d[0], d[1] / 2.0, 64)),
-        CollisionKind::Box => Ok(TriMesh::cuboid([d[0] / 2.0, d[1] / 2.0, d[2] / 2.0])),
-        CollisionKind::Mesh | CollisionKind::AlignedMesh => Err(MeshError {
-            file: format!("ycb/{}/textured_meshlab.obj", object.name),
-            message: "the interpenetration metric needs the object mesh but no data directory was given (--data DIR or DGRASP_DATA)".into(),
-        }),
+        CollisionKind::Mesh | CollisionKind::AlignedMesh => TriMesh::read_obj(&path).map(Some),
+        CollisionKind::Cylinder | CollisionKind::Box if path.is_file() => {
+            TriMesh::read_obj(&path).map(Some)
+        }
+        CollisionKind::Cylinder | CollisionKind::Box => Ok(None),
     }
 }
 
-/// The object's solid for the metric: its primitive, or its full-resolution mesh (the explicit
-/// mesh of a user object, else `data_dir/ycb/<name>/textured_meshlab.obj`) voxelised at `h`.
-pub fn object_solid(
+/// The object's surface voxel centres at `pitch` (object frame): of its full-resolution `mesh`,
+/// else of the primitive's own surface.
+fn object_surface_voxels(
     object: &LabelObject,
-    data_dir: Option<&Path>,
-    h: f64,
-) -> Result<Solid, MeshError> {
+    mesh: Option<&TriMesh>,
+    pitch: f64,
+) -> Vec<Point3<f64>> {
+    if let Some(m) = mesh {
+        return surface_voxel_centres(m, pitch);
+    }
+    let d = object.dims;
+    let primitive = match object.collision {
+        CollisionKind::Cylinder => TriMesh::cylinder(d[0], d[1] / 2.0, 64),
+        _ => TriMesh::cuboid([d[0] / 2.0, d[1] / 2.0, d[2] / 2.0]),
+    };
+    surface_voxel_centres(&primitive, pitch)
+}
+
+/// The object's solid for the intersection volume: its primitive, or its full-resolution `mesh`
+/// (see [`InterpenetrationProbe::new`]) voxelised at `h`; a mesh object needs the mesh.
+fn object_solid(object: &LabelObject, mesh: Option<&TriMesh>, h: f64) -> Result<Solid, MeshError> {
     let d = object.dims;
     Ok(match object.collision {
         CollisionKind::Cylinder => Solid::Cylinder {
@@ -525,23 +541,11 @@ pub fn object_solid(
             half: [d[0] / 2.0, d[1] / 2.0, d[2] / 2.0],
         },
         CollisionKind::Mesh | CollisionKind::AlignedMesh => {
-            let path = match (&object.mesh, data_dir) {
-                (Some(p), _) => p.clone(),
-                (None, Some(dir)) => dir
-                    .join("ycb")
-                    .join(&object.name)
-                    .join("textured_meshlab.obj"),
-                (None, None) => {
-                    return Err(MeshError {
-                        file: format!("ycb/{}/textured_meshlab.obj", object.name),
-                        message: "the interpenetration metric needs the object mesh but no data directory was given (--data DIR or DGRASP_DATA)".into(),
-                    })
-                }
-            };
-            Solid::Grid(Arc::new(SolidGrid::from_mesh(
-                &TriMesh::read_obj(&path)?,
-                h,
-            )))
+            let mesh = mesh.ok_or_else(|| MeshError {
+                file: format!("ycb/{}/textured_meshlab.obj", object.name),
+                message: "the interpenetration metric needs the object mesh but no data directory was given (--data DIR or DGRASP_DATA)".into(),
+            })?;
+            Solid::Grid(Arc::new(SolidGrid::from_mesh(mesh, h)))
         }
     })
 }
