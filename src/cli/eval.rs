@@ -281,12 +281,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         data.as_deref(),
         h,
     )?;
-    let mut protocol = StabilityProtocol::new(
-        cfg.task.grasp_steps,
-        cfg.task.trail_steps,
-        cfg.sim.dt,
-        cfg.sim.substeps,
-    )?;
+    let mut protocol = cfg.stability_protocol()?;
     if gt_pd {
         protocol = protocol.with_grasp_steps(GT_PD_SETTLE_STEPS);
     }

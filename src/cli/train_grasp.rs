@@ -89,6 +89,16 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// The stability test's schedule for this config's episode and physics step.
+    pub fn stability_protocol(&self) -> anyhow::Result<StabilityProtocol> {
+        StabilityProtocol::new(
+            self.task.grasp_steps,
+            self.task.trail_steps,
+            self.sim.dt,
+            self.sim.substeps,
+        )
+    }
+
     /// Reads and validates a config file (a run dir's `config.json` or a `--config`).
     pub fn read(path: &Path) -> anyhow::Result<Self> {
         let cfg: Self = read_json(path)?;
@@ -440,12 +450,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
     )?;
     let n_envs = venv.len();
     let steps = cfg.task.episode_steps();
-    let protocol = StabilityProtocol::new(
-        cfg.task.grasp_steps,
-        cfg.task.trail_steps,
-        cfg.sim.dt,
-        cfg.sim.substeps,
-    )?;
+    let protocol = cfg.stability_protocol()?;
     // Learned ψ: the learner is the wrist policy (6 actions); the grasp policy given by
     // `--from` stays frozen and is kept in the run dir as its `policy.json`.
     let learned_psi = cfg.task.motion.controller == MotionController::Learned;

@@ -207,7 +207,7 @@ impl GraspTestTotals {
         }
         let nf = n as f64;
         let mean_of = |f: fn(&GraspTestResult) -> f64| results.iter().map(f).sum::<f64>() / nf;
-        let mean = results.iter().map(|r| r.sim_dist_mm).sum::<f64>() / nf;
+        let mean = mean_of(|r| r.sim_dist_mm);
         Self {
             success: results.iter().filter(|r| r.success).count() as f64 / nf,
             sim_dist_mm: mean,
@@ -217,7 +217,7 @@ impl GraspTestTotals {
                 .sum::<f64>()
                 / nf)
                 .sqrt(),
-            contact_ratio: results.iter().map(|r| r.contact_ratio).sum::<f64>() / nf,
+            contact_ratio: mean_of(|r| r.contact_ratio),
             interpenetration_cm3: mean_of(|r| r.interpenetration_cm3),
             intersection_volume_cm3: mean_of(|r| r.intersection_volume_cm3),
             label_interpenetration_cm3: mean_of(|r| r.label_interpenetration_cm3),
