@@ -108,19 +108,12 @@ fn resume_continues_bit_for_bit_and_checkpoints_round_trip() {
     let split = tmp.path().join("split");
     train(&straight, &["--iterations", "3"]);
     train(&split, &["--iterations", "2"]);
-    let mut resume: Vec<std::ffi::OsString> = [
-        "train-grasp",
-        "--iterations",
-        "3",
-        "--threads",
-        "1",
-        "--resume",
-    ]
-    .iter()
-    .map(Into::into)
-    .collect();
-    resume.push(split.clone().into());
-    dgrasp_ok(resume);
+    let out = resume_in(Path::new("."), &split, &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let a = std::fs::read_to_string(straight.join("policy.json")).unwrap();
     let b = std::fs::read_to_string(split.join("policy.json")).unwrap();
     assert_eq!(a, b, "resumed run differs from the straight run");

@@ -89,20 +89,7 @@ fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
 
     // A motion-target file of our own: lift by 5 cm, no rotation.
     let targets = tmp.path().join("targets.npz");
-    let mut f = dgrasp::data::arrays::ArrayFile::default();
-    for (name, data) in [
-        ("target_pos", vec![0.0, 0.0, 0.05]),
-        ("ang_noise", vec![0.0; 3]),
-    ] {
-        f.arrays.insert(
-            name.into(),
-            dgrasp::data::arrays::Array {
-                shape: vec![1, 3],
-                data,
-            },
-        );
-    }
-    f.write_npz(&targets, &[]).unwrap();
+    write_motion_targets(&targets, &[[0.0, 0.0, 0.05]], &[[0.0; 3]]);
     let json = tmp.path().join("motion.json");
     dgrasp_ok([
         "eval",
@@ -297,20 +284,11 @@ fn train_motion_learned_psi_writes_a_wrist_policy_that_eval_uses() {
     let json = tmp.path().join("m.json");
     // Targets of its own, so that the test needs no reference data.
     let targets = tmp.path().join("targets.npz");
-    let mut f = dgrasp::data::arrays::ArrayFile::default();
-    for (name, data) in [
-        ("target_pos", vec![0.0, 0.0, 0.1, 0.05, 0.0, 0.1]),
-        ("ang_noise", vec![0.0, 0.0, 0.2, 0.1, 0.0, 0.0]),
-    ] {
-        f.arrays.insert(
-            name.into(),
-            dgrasp::data::arrays::Array {
-                shape: vec![2, 3],
-                data,
-            },
-        );
-    }
-    f.write_npz(&targets, &[]).unwrap();
+    write_motion_targets(
+        &targets,
+        &[[0.0, 0.0, 0.1], [0.05, 0.0, 0.1]],
+        &[[0.0, 0.0, 0.2], [0.1, 0.0, 0.0]],
+    );
     dgrasp_ok([
         "eval",
         "--task",
@@ -340,4 +318,19 @@ fn train_motion_learned_psi_writes_a_wrist_policy_that_eval_uses() {
     ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--from"));
+}
+
+/// Writes a motion-target file (`target_pos`, `ang_noise`, one row per target).
+fn write_motion_targets(path: &std::path::Path, target_pos: &[[f64; 3]], ang_noise: &[[f64; 3]]) {
+    let mut f = dgrasp::data::arrays::ArrayFile::default();
+    for (name, rows) in [("target_pos", target_pos), ("ang_noise", ang_noise)] {
+        f.arrays.insert(
+            name.into(),
+            dgrasp::data::arrays::Array {
+                shape: vec![rows.len(), 3],
+                data: rows.iter().flatten().copied().collect(),
+            },
+        );
+    }
+    f.write_npz(path, &[]).unwrap();
 }
