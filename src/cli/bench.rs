@@ -31,6 +31,10 @@ pub enum BenchCommand {
         /// reference's dt 2.22 ms × 13).
         #[arg(long, value_enum, default_value_t = ArticulationKind::Fast)]
         sim_model: ArticulationKind,
+        /// Override a simulator setting of the chosen articulation's defaults, e.g.
+        /// `--set sim.substeps=7` (keys as in a config's `sim` section).
+        #[arg(long = "set", value_name = "sim.KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// One PPO update on the reference batch shape (default 200 envs × 195 steps, obs 279).
     Ppo {
@@ -145,6 +149,17 @@ fn bench_ppo(
     Ok(())
 }
 
+/// `config` with the `--set sim.KEY=VALUE` overrides applied and validated.
+fn sim_config_with(config: SimConfig, sets: &[String]) -> anyhow::Result<SimConfig> {
+    let mut value = serde_json::json!({ "sim": config });
+    for s in sets {
+        crate::cli::train_grasp::apply_set(&mut value, s)?;
+    }
+    let config: SimConfig = serde_json::from_value(value["sim"].take()).context("--set values")?;
+    config.validate().map_err(anyhow::Error::msg)?;
+    Ok(config)
+}
+
 /// Runs a bench subcommand.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
@@ -166,12 +181,14 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             rounds,
             json,
             sim_model,
+            sets,
         } => {
             let model = HandModel::builtin_mano();
-            let config = match sim_model {
+            let defaults = match sim_model {
                 ArticulationKind::Fast => SimConfig::fast(),
                 ArticulationKind::Reference => SimConfig::reference(),
             };
+            let config = sim_config_with(defaults, &sets)?;
             let all = crate::cli::threads_or_all(threads);
             let mut report = serde_json::Map::new();
             println!(

@@ -24,6 +24,7 @@ use crate::rl::checkpoint::{read_json, PolicySnapshot};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
+use crate::sim::world::SimConfig;
 use anyhow::Context;
 use nalgebra::Isometry3;
 use rayon::prelude::*;
@@ -93,7 +94,9 @@ pub struct EvalArgs {
     /// Labels simulated together per batch (the progress bar advances per batch).
     #[arg(long, default_value_t = 32)]
     batch: usize,
-    /// For `gt-pd`/`gt-ik`: override a setting of the default config, e.g. `--set sim.dt=0.00222`.
+    /// Override a setting of the config: the default one for `gt-pd`/`gt-ik`, the policy's own
+    /// (`config.json`) for a trained policy, e.g. `--set sim.substeps=6` (the JSON records the
+    /// settings used).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
 }
@@ -199,16 +202,21 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let gt_ik = a.policy.as_os_str() == "gt-ik";
     let gt_pd = gt_ik || a.policy.as_os_str() == "gt-pd";
     let (policy, cfg) = if gt_pd {
-        let mut value = serde_json::to_value(TrainConfig::default())?;
+        (None, TrainConfig::default())
+    } else {
+        let (p, c) = load_policy(&a.policy)?;
+        (Some(p), c)
+    };
+    let cfg = if a.sets.is_empty() {
+        cfg
+    } else {
+        let mut value = serde_json::to_value(cfg)?;
         for s in &a.sets {
             crate::cli::train_grasp::apply_set(&mut value, s)?;
         }
         let cfg: TrainConfig = serde_json::from_value(value).context("--set values")?;
         cfg.validate()?;
-        (None, cfg)
-    } else {
-        let (p, c) = load_policy(&a.policy)?;
-        (Some(p), c)
+        cfg
     };
     let labels_path = a
         .labels
@@ -345,7 +353,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         }
         eprintln!("recorded {} episodes in {}", records.len(), dir.display());
     }
-    let report = report(&results, &labels_path, protocol);
+    let report = report(&results, &labels_path, protocol, &cfg.sim);
     print_table(&report);
     if let Some(path) = &a.json {
         write_report(path, &report)?;
@@ -570,6 +578,8 @@ struct Report {
     /// The stability-test protocol ([`PROTOCOL`]) and its schedule.
     protocol: &'static str,
     schedule: StabilityProtocol,
+    /// The simulator settings the episodes ran with (the policy's, with any `--set`).
+    sim: SimConfig,
     labels: String,
     total: GraspTestTotals,
     per_object: BTreeMap<u32, GraspTestTotals>,
@@ -577,7 +587,12 @@ struct Report {
     per_label: Vec<GraspTestResult>,
 }
 
-fn report(results: &[GraspTestResult], labels: &Path, schedule: StabilityProtocol) -> Report {
+fn report(
+    results: &[GraspTestResult],
+    labels: &Path,
+    schedule: StabilityProtocol,
+    sim: &SimConfig,
+) -> Report {
     let mut by_object: BTreeMap<u32, Vec<GraspTestResult>> = BTreeMap::new();
     for r in results {
         by_object.entry(r.object).or_default().push(r.clone());
@@ -585,6 +600,7 @@ fn report(results: &[GraspTestResult], labels: &Path, schedule: StabilityProtoco
     Report {
         protocol: PROTOCOL,
         schedule,
+        sim: sim.clone(),
         labels: labels.display().to_string(),
         total: GraspTestTotals::of(results),
         per_object: by_object
