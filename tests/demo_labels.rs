@@ -1,11 +1,11 @@
 //! The demo label set that ships in `assets/labels/`: it loads, passes the check, and is exactly
 //! what the synthesiser makes with the documented command.
 
-use dgrasp::data::arrays::ArrayFile;
 use dgrasp::data::grasp_synth::{synthesise, SynthConfig};
 use dgrasp::data::label_check::check_label_file;
 use dgrasp::data::labels::LabelSet;
 use dgrasp::data::objects::Catalogue;
+use dgrasp::io::ArrayFile;
 use dgrasp::sim::hand_model::HandModel;
 use std::path::Path;
 

@@ -8,8 +8,8 @@ use dgrasp::sim::hand_geometry::HandGeometry;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::kinematics::Kinematics;
 use dgrasp::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
-use dgrasp::sim::scenarios::{palm_up_base, reset_palm_hold};
 use dgrasp::sim::world::{ContactSolverConfig, HandWorld, SimConfig};
+use dgrasp::testbed::scenes::{palm_up_base, reset_palm_hold};
 use std::path::Path;
 
 #[test]

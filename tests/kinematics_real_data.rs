@@ -52,7 +52,7 @@ fn object_frame_keypoints_match_the_stored_ones() {
         return;
     };
     let path = data.join("labels/dexycb_train_labels.npz");
-    let npz = dgrasp::data::arrays::ArrayFile::read(&path).unwrap();
+    let npz = dgrasp::io::ArrayFile::read(&path).unwrap();
     let rel = npz.get("final_ee_rel").unwrap();
     let set = LabelSet::from_arrays(&npz, &dgrasp::data::objects::Catalogue::builtin()).unwrap();
     for (i, l) in set.labels.iter().enumerate() {

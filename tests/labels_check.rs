@@ -2,9 +2,9 @@
 
 mod common;
 
-use dgrasp::data::arrays::{Array, ArrayFile};
 use dgrasp::data::label_check::{check_label_file, CheckReport, Severity};
 use dgrasp::data::objects::Catalogue;
+use dgrasp::io::{Array, ArrayFile};
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::kinematics::Kinematics;
 use nalgebra::Isometry3;

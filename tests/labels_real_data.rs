@@ -2,9 +2,9 @@
 
 mod common;
 
-use dgrasp::data::arrays::ArrayFile;
 use dgrasp::data::labels::LabelSet;
 use dgrasp::data::motion_targets::load_motion_targets;
+use dgrasp::io::ArrayFile;
 
 const FILES: [(&str, usize); 4] = [
     ("dexycb_train_labels", 376),

@@ -156,10 +156,8 @@ fn user_objects_name_arbitrary_obj_files_in_a_config() {
     assert_eq!(o.mesh.as_deref(), Some(d.join("my_cube.obj").as_path()));
 
     // A label file referring to it loads with the mesh path and builds a simulation shape.
-    let demo = dgrasp::data::arrays::ArrayFile::read(std::path::Path::new(
-        "assets/labels/demo_labels.npz",
-    ))
-    .unwrap();
+    let demo =
+        dgrasp::io::ArrayFile::read(std::path::Path::new("assets/labels/demo_labels.npz")).unwrap();
     let mut f = demo.clone();
     let ids = f.arrays.get_mut("label_object_id").unwrap();
     ids.data.iter_mut().for_each(|v| *v = 201.0);

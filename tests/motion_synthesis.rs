@@ -3,8 +3,8 @@
 use dgrasp::env::motion_synthesis::wrist_targets;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::rotation::quat_from_wxyz;
-use dgrasp::sim::scenarios::*;
 use dgrasp::sim::world::*;
+use dgrasp::testbed::scenes::*;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 mod cli_run;
@@ -111,7 +111,7 @@ fn train_motion_continues_a_policy_and_eval_reports_motion_metrics() {
     // The recorded episode: initial state + 61 grasp steps (the reference's motion runner
     // switches when step > 60) + 10 motion steps, phases 0 then 2.
     let episode = tmp.path().join("rec").join("episode_0000_target_000.npz");
-    let rec = dgrasp::eval::recording::EpisodeRecord::read(&episode).unwrap();
+    let rec = dgrasp::data::episode::EpisodeRecord::read(&episode).unwrap();
     assert_eq!(rec.len(), 72);
     assert!(rec.phase[..62].iter().all(|&p| p == 0.0));
     assert!(rec.phase[62..].iter().all(|&p| p == 2.0));
@@ -322,11 +322,11 @@ fn train_motion_learned_psi_writes_a_wrist_policy_that_eval_uses() {
 
 /// Writes a motion-target file (`target_pos`, `ang_noise`, one row per target).
 fn write_motion_targets(path: &std::path::Path, target_pos: &[[f64; 3]], ang_noise: &[[f64; 3]]) {
-    let mut f = dgrasp::data::arrays::ArrayFile::default();
+    let mut f = dgrasp::io::ArrayFile::default();
     for (name, rows) in [("target_pos", target_pos), ("ang_noise", ang_noise)] {
         f.arrays.insert(
             name.into(),
-            dgrasp::data::arrays::Array {
+            dgrasp::io::Array {
                 shape: vec![rows.len(), 3],
                 data: rows.iter().flatten().copied().collect(),
             },

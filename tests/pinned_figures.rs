@@ -76,14 +76,14 @@ fn the_demo_policy_reports_its_pinned_stability_test() {
 fn the_demo_motion_policy_reports_its_pinned_motion_evaluation() {
     let tmp = tempfile::tempdir().unwrap();
     let targets = tmp.path().join("targets.npz");
-    let mut f = dgrasp::data::arrays::ArrayFile::default();
+    let mut f = dgrasp::io::ArrayFile::default();
     for (name, rows) in [
         ("target_pos", [[0.0, 0.0, 0.1], [0.05, -0.03, 0.08]]),
         ("ang_noise", [[0.0, 0.0, 0.3], [0.2, 0.0, 0.0]]),
     ] {
         f.arrays.insert(
             name.into(),
-            dgrasp::data::arrays::Array {
+            dgrasp::io::Array {
                 shape: vec![2, 3],
                 data: rows.iter().flatten().copied().collect(),
             },

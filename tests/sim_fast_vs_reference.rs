@@ -1,9 +1,10 @@
 //! The fast articulation against the reference one on the same targets: trajectories stay
 //! close, and the finger welds stay tight.
 
+use dgrasp::rng::Xorshift;
 use dgrasp::sim::hand_model::HandModel;
-use dgrasp::sim::scenarios::*;
 use dgrasp::sim::world::*;
+use dgrasp::testbed::scenes::*;
 use nalgebra::Vector3;
 
 fn pair() -> (HandModel, HandWorld, HandWorld) {

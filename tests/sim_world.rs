@@ -1,11 +1,12 @@
 //! Physical behaviour of the simulator: tracking, robustness, holding, determinism, contacts,
 //! bad input.
 
+use dgrasp::rng::Xorshift;
 use dgrasp::sim::articulation::ArticulationKind;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
-use dgrasp::sim::scenarios::*;
 use dgrasp::sim::world::*;
+use dgrasp::testbed::scenes::*;
 
 /// Both articulations: every physical property is checked on each.
 const KINDS: [ArticulationKind; 2] = [ArticulationKind::Fast, ArticulationKind::Reference];

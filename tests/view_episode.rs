@@ -2,7 +2,7 @@
 //! PNG and `export-gltf` it, and check what came out (the pictures show the hand, the object
 //! and the table; the .glb is structurally valid and animates every recorded step).
 
-use dgrasp::eval::recording::EpisodeRecord;
+use dgrasp::data::episode::EpisodeRecord;
 use dgrasp::view::scene::{HAND_COLOR, OBJECT_COLOR, TABLE_COLOR};
 use std::path::Path;
 

@@ -1,9 +1,10 @@
 //! `dgrasp bench …`: throughput measurements.
 
+use crate::env::ACTION_DIM;
 use crate::sim::articulation::ArticulationKind;
-use crate::sim::bench::{measure_median, BenchScenario};
 use crate::sim::hand_model::HandModel;
 use crate::sim::world::SimConfig;
+use crate::testbed::throughput::{measure_median, BenchScenario};
 use anyhow::Context;
 use clap::Subcommand;
 use std::path::{Path, PathBuf};
@@ -107,15 +108,15 @@ fn bench_ppo(
     torch_python: Option<&Path>,
 ) -> anyhow::Result<()> {
     use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
-    use crate::rl::random::Rng;
+    use crate::rng::Rng;
     let cfg = PpoConfig::default();
     let mut rng = Rng::new(1);
-    let learner = LearnerState::new(obs_dim, 51, &cfg, &mut rng);
+    let learner = LearnerState::new(obs_dim, ACTION_DIM, &cfg, &mut rng);
     let mut rollout = Rollout::new(envs, cfg.sampling_std(&learner));
     let t = Instant::now();
     for _ in 0..steps {
         let obs: Vec<f32> = (0..envs * obs_dim).map(|_| rng.normal() as f32).collect();
-        rollout.act(&learner, &obs, &mut rng, false);
+        rollout.act(&learner, &obs, &mut rng);
         let rewards: Vec<f64> = (0..envs).map(|_| rng.normal()).collect();
         rollout.record(&rewards, &vec![false; envs]);
     }
@@ -153,7 +154,7 @@ fn bench_ppo(
 fn sim_config_with(config: SimConfig, sets: &[String]) -> anyhow::Result<SimConfig> {
     let mut value = serde_json::json!({ "sim": config });
     for s in sets {
-        crate::cli::train_grasp::apply_set(&mut value, s)?;
+        crate::run::config::apply_set(&mut value, s)?;
     }
     let config: SimConfig = serde_json::from_value(value["sim"].take()).context("--set values")?;
     config.validate().map_err(anyhow::Error::msg)?;

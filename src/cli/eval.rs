@@ -7,9 +7,6 @@
 //! `successful_labels`; `per_label`).
 
 use crate::cli::progress::Progress;
-use crate::cli::train_grasp::{
-    load_labels_indexed, mesh_collision, TrainConfig, DEMO_LABELS, MOTION_POLICY_FILE,
-};
 use crate::data::labels::GraspLabel;
 use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
@@ -20,12 +17,14 @@ use crate::eval::interpenetration::{HandSolids, HandVolumeSource, Interpenetrati
 use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
 use crate::eval::motion::{motion_episodes, MotionResult, MotionTotals};
 use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
-use crate::rl::checkpoint::{read_json, PolicySnapshot};
+use crate::rl::checkpoint::PolicySnapshot;
+use crate::run::config::{mesh_collision, TrainConfig};
+use crate::run::labels::{load_labels_indexed, DEMO_LABELS};
+use crate::run::policy::{load_motion_policy, load_policy};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
 use crate::sim::world::SimConfig;
-use anyhow::Context;
 use nalgebra::Isometry3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -157,46 +156,6 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
     })
 }
 
-/// The run or policy directory of `path` (a directory, or a policy/checkpoint file inside one).
-fn policy_dir(path: &Path) -> PathBuf {
-    if path.is_dir() {
-        return path.to_path_buf();
-    }
-    let dir = path.parent().unwrap_or(Path::new("."));
-    // A checkpoint sits in <run>/checkpoints/.
-    let dir = if dir.ends_with("checkpoints") {
-        dir.parent().unwrap_or(dir)
-    } else {
-        dir
-    };
-    dir.to_path_buf()
-}
-
-/// The policy and the settings it was trained with.
-pub fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)> {
-    let dir = policy_dir(path);
-    let file = if path.is_dir() {
-        path.join("policy.json")
-    } else {
-        path.to_path_buf()
-    };
-    let cfg = TrainConfig::read(&dir.join("config.json"))?;
-    let value: serde_json::Value = read_json(&file)?;
-    let policy = if value.get("learner").is_some() {
-        let ck: crate::rl::checkpoint::Checkpoint<serde_json::Value> =
-            serde_json::from_value(value)
-                .map_err(|e| anyhow::anyhow!("{}: not a checkpoint: {e}", file.display()))?;
-        ck.policy()
-    } else {
-        serde_json::from_value(value)
-            .map_err(|e| anyhow::anyhow!("{}: not a policy: {e}", file.display()))?
-    };
-    policy
-        .validate()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-    Ok((policy, cfg))
-}
-
 /// Runs `dgrasp eval`.
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let gt_ik = a.policy.as_os_str() == "gt-ik";
@@ -207,17 +166,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let (p, c) = load_policy(&a.policy)?;
         (Some(p), c)
     };
-    let cfg = if a.sets.is_empty() {
-        cfg
-    } else {
-        let mut value = serde_json::to_value(cfg)?;
-        for s in &a.sets {
-            crate::cli::train_grasp::apply_set(&mut value, s)?;
-        }
-        let cfg: TrainConfig = serde_json::from_value(value).context("--set values")?;
-        cfg.validate()?;
-        cfg
-    };
+    let sets: Vec<&str> = a.sets.iter().map(String::as_str).collect();
+    let cfg = cfg.with_sets(&sets)?;
+    cfg.validate()?;
     let labels_path = a
         .labels
         .clone()
@@ -455,11 +406,7 @@ fn run_motion(
     let controller = Controller::Policy(policy);
     let wrist_policy: Option<PolicySnapshot> =
         if cfg.task.motion.controller == MotionController::Learned {
-            let path = policy_dir(&a.policy).join(MOTION_POLICY_FILE);
-            let p: PolicySnapshot = read_json(&path)?;
-            p.validate()
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            Some(p)
+            Some(load_motion_policy(&a.policy)?)
         } else {
             None
         };

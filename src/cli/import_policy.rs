@@ -1,10 +1,11 @@
 //! `dgrasp import-policy`: a released raisimGymTorch policy (`full_<iteration>.pt`) as a policy
 //! directory (`policy.json` + `config.json`) that `dgrasp eval --policy DIR` runs.
 
-use crate::cli::train_grasp::TrainConfig;
 use crate::env::features::FEATURE_DIM;
+use crate::env::ACTION_DIM;
 use crate::rl::checkpoint::write_json_atomic;
 use crate::rl::torch_import::import_raisim_gym_policy;
+use crate::run::config::TrainConfig;
 use std::path::PathBuf;
 
 /// Arguments of `dgrasp import-policy`.
@@ -20,7 +21,7 @@ pub struct ImportPolicyArgs {
 /// Runs `dgrasp import-policy`: the networks and std are taken as they are; the task settings
 /// written beside them are this project's defaults (the reference's configuration).
 pub fn run(a: ImportPolicyArgs) -> anyhow::Result<()> {
-    let policy = import_raisim_gym_policy(&a.checkpoint, FEATURE_DIM, 51)?;
+    let policy = import_raisim_gym_policy(&a.checkpoint, FEATURE_DIM, ACTION_DIM)?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", a.out.display()))?;
     write_json_atomic(&a.out.join("policy.json"), &policy)?;

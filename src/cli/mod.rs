@@ -7,7 +7,6 @@ mod import_policy;
 mod labels;
 mod progress;
 mod synth_labels;
-mod tensorboard;
 mod train_grasp;
 mod view;
 

@@ -1,8 +1,8 @@
 //! `dgrasp render`, `dgrasp export-gltf` and `dgrasp plot`: pictures of recorded episodes and of
 //! training runs, without a display.
 
+use crate::data::episode::EpisodeRecord;
 use crate::data::objects::Catalogue;
-use crate::eval::recording::EpisodeRecord;
 use crate::sim::hand_model::HandModel;
 use crate::view::plot::{chart_grid, Line, Series};
 use crate::view::raster::Camera;

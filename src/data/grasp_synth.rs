@@ -8,13 +8,13 @@
 //! 1.5 cm to the object). Grasps whose hand enters the table or that do not oppose the thumb to
 //! at least two fingers are rejected and resampled. Output is the DexYCB motion-capture schema.
 
-use crate::data::arrays::{Array, ArrayFile};
 use crate::data::objects::{Catalogue, CollisionKind, ObjectInfo};
+use crate::io::{Array, ArrayFile};
+use crate::rng::Xorshift;
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
 use crate::sim::rotation::{matrix_to_euler_xyz, quat_to_wxyz};
-use crate::sim::scenarios::Xorshift;
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::SharedShape;
 use std::collections::BTreeMap;

@@ -1,11 +1,12 @@
 //! `dgrasp labels check`: validates a label file field by field and row by row, and measures the
 //! forward-kinematics residual between each label's hand configuration and its stored keypoints.
 
-use crate::data::arrays::ArrayFile;
-use crate::data::labels::{LabelSet, LabelSource, NUM_CONTACT_LINKS, NUM_KEYPOINTS, NUM_QPOS};
+use crate::data::labels::{LabelSet, LabelSource, NUM_CONTACT_LINKS, NUM_KEYPOINTS};
 use crate::data::mesh::TriMesh;
 use crate::data::objects::{Catalogue, CollisionKind};
+use crate::io::ArrayFile;
 use crate::sim::hand_model::HandModel;
+use crate::sim::hand_model::MANO_COORDS;
 use crate::sim::kinematics::Kinematics;
 use nalgebra::{Isometry3, Vector3};
 use std::collections::BTreeMap;
@@ -108,11 +109,11 @@ impl CheckReport {
 fn schema_fields(schema: LabelSource) -> Vec<(&'static str, usize)> {
     match schema {
         LabelSource::MotionCapture => vec![
-            ("final_qpos", NUM_QPOS),
+            ("final_qpos", MANO_COORDS),
             ("final_ee", NUM_KEYPOINTS * 3),
             ("final_obj_pos", 7),
             ("final_contacts", NUM_CONTACT_LINKS),
-            ("qpos_reset", NUM_QPOS),
+            ("qpos_reset", MANO_COORDS),
             ("obj_pose_reset", 7),
             ("obj_w_stacked", 1),
             ("obj_dim_stacked", 3),
@@ -120,7 +121,7 @@ fn schema_fields(schema: LabelSource) -> Vec<(&'static str, usize)> {
             ("label_object_id", 1),
         ],
         LabelSource::Synthesised => vec![
-            ("final_qpos", NUM_QPOS),
+            ("final_qpos", MANO_COORDS),
             ("final_wpos", NUM_KEYPOINTS * 3),
             ("final_obj", 7),
             ("final_contacts", NUM_CONTACT_LINKS),

@@ -1,12 +1,11 @@
 //! Grasp labels: one type for every subcommand, loaded from the reference release's npz files or
 //! its original joblib pickles (format and schema chosen by content).
 
-use crate::data::arrays::{ArrayError, ArrayFile};
 use crate::data::objects::{Catalogue, CollisionKind, ObjectInfo};
+use crate::io::{ArrayError, ArrayFile};
+use crate::sim::hand_model::MANO_COORDS;
 use std::path::Path;
 
-/// Number of hand coordinates in a label.
-pub const NUM_QPOS: usize = 51;
 /// Number of keypoints in a label.
 pub const NUM_KEYPOINTS: usize = 21;
 /// Number of contact links in a label.
@@ -207,11 +206,11 @@ impl LabelSet {
 
     fn from_motion_capture(arrays: &ArrayFile, catalogue: &Catalogue) -> Result<Self, ArrayError> {
         let n = arrays.get("final_qpos")?.rows();
-        let qpos = arrays.get_shaped("final_qpos", n, NUM_QPOS)?;
+        let qpos = arrays.get_shaped("final_qpos", n, MANO_COORDS)?;
         let ee = arrays.get_shaped("final_ee", n, NUM_KEYPOINTS * 3)?;
         let obj = arrays.get_shaped("final_obj_pos", n, 7)?;
         let contacts = arrays.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;
-        let reset = arrays.get_shaped("qpos_reset", n, NUM_QPOS)?;
+        let reset = arrays.get_shaped("qpos_reset", n, MANO_COORDS)?;
         let obj_reset = arrays.get_shaped("obj_pose_reset", n, 7)?;
         let mass = arrays.get_shaped("obj_w_stacked", n, 1)?;
         let dims = arrays.get_shaped("obj_dim_stacked", n, 3)?;
@@ -250,7 +249,7 @@ impl LabelSet {
 
     fn from_synthesised(arrays: &ArrayFile, catalogue: &Catalogue) -> Result<Self, ArrayError> {
         let n = arrays.get("final_qpos")?.rows();
-        let qpos = arrays.get_shaped("final_qpos", n, NUM_QPOS)?;
+        let qpos = arrays.get_shaped("final_qpos", n, MANO_COORDS)?;
         let wpos = arrays.get_shaped("final_wpos", n, NUM_KEYPOINTS * 3)?;
         let obj = arrays.get_shaped("final_obj", n, 7)?;
         let contacts = arrays.get_shaped("final_contacts", n, NUM_CONTACT_LINKS)?;

@@ -1,13 +1,12 @@
 //! Data the pipeline reads: grasp labels, object catalogue, meshes, motion targets.
 
-pub mod arrays;
+pub mod episode;
 pub mod grasp_synth;
 pub mod label_check;
 pub mod labels;
 pub mod mesh;
 pub mod motion_targets;
 pub mod objects;
-pub mod pickle;
 pub mod splits;
 
 use std::path::PathBuf;

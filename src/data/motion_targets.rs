@@ -1,8 +1,8 @@
 //! Motion-synthesis targets (`motion_eval_dict_{easy,hard}`): per target a displacement added to
 //! the object's grasp position and an Euler XYZ rotation applied to its grasp orientation.
 
-use crate::data::arrays::{ArrayError, ArrayFile};
 use crate::data::labels::Pose7;
+use crate::io::{ArrayError, ArrayFile};
 use crate::sim::rotation::{euler_xyz_to_quat, quat_from_wxyz, quat_to_wxyz};
 use std::path::Path;
 

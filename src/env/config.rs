@@ -1,6 +1,7 @@
 //! Settings of the D-Grasp grasping task (reference values from the release's `cfg.yaml` and
 //! `Environment.hpp`).
 
+use crate::env::ACTION_DIM;
 use serde::{Deserialize, Serialize};
 
 /// Reward weights (the release's `cfg.yaml` coefficients).
@@ -258,7 +259,7 @@ impl GraspTaskConfig {
 
     /// Per-coordinate action scale (51).
     pub fn action_std(&self) -> Vec<f64> {
-        let mut s = vec![self.finger_action_std; 51];
+        let mut s = vec![self.finger_action_std; ACTION_DIM];
         if self.ablations.no_wrist_guidance {
             s[..6].fill(self.unguided_wrist_action_std);
         } else {

@@ -11,9 +11,11 @@ use crate::env::goal::GraspGoal;
 use crate::env::motion_synthesis::{remaining_displacement, wrist_targets};
 use crate::env::reward::{keypoint_weights, RewardTerms};
 use crate::env::wrist_guidance::guided_translation_bias;
+use crate::env::ACTION_DIM;
+use crate::rng::Xorshift;
+use crate::sim::hand_model::MANO_COORDS;
 use crate::sim::object::ObjectSpec;
 use crate::sim::rotation::{euler_xyz_to_quat, quat_from_wxyz};
-use crate::sim::scenarios::Xorshift;
 use crate::sim::world::{HandState, HandWorld, ObjectState, SimError};
 use nalgebra::{Isometry3, Translation3, Vector3};
 
@@ -97,7 +99,7 @@ impl GraspEnv {
             keypoint_weights: keypoint_weights(),
             impulse_scale,
             initial_wrist: Isometry3::identity(),
-            action_mean: vec![0.0; 51],
+            action_mean: vec![0.0; ACTION_DIM],
             phase: Phase::Grasp,
             frozen_wrist: [0.0; 6],
             state,
@@ -151,13 +153,13 @@ impl GraspEnv {
             Translation3::new(hand[0], hand[1], hand[2]),
             euler_xyz_to_quat([hand[3], hand[4], hand[5]]),
         );
-        let mut q = vec![0.0; 51];
+        let mut q = vec![0.0; MANO_COORDS];
         q[6..].copy_from_slice(&hand[6..]);
         self.world.reset(
             &self.initial_wrist,
             &HandState {
                 q: q.clone(),
-                qd: vec![0.0; 51],
+                qd: vec![0.0; MANO_COORDS],
             },
             Some(&ObjectState::at_rest(object.position, object.quaternion)),
         )?;

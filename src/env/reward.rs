@@ -84,18 +84,30 @@ impl RewardTerms {
         t
     }
 
-    /// Names and values of the terms (for logs), total last.
-    pub fn named(&self) -> [(&'static str, f64); 8] {
-        [
-            ("position", self.position),
-            ("pose", self.pose),
-            ("contact", self.contact),
-            ("impulse", self.impulse),
-            ("object_velocity", self.object_velocity),
-            ("wrist_linear_velocity", self.wrist_linear_velocity),
-            ("wrist_angular_velocity", self.wrist_angular_velocity),
-            ("total", self.total),
-        ]
+    /// Adds `other`'s terms and total to these (for sums over steps and environments).
+    pub fn accumulate(&mut self, other: &Self) {
+        self.position += other.position;
+        self.pose += other.pose;
+        self.contact += other.contact;
+        self.impulse += other.impulse;
+        self.object_velocity += other.object_velocity;
+        self.wrist_linear_velocity += other.wrist_linear_velocity;
+        self.wrist_angular_velocity += other.wrist_angular_velocity;
+        self.total += other.total;
+    }
+
+    /// Every term and the total divided by `n` (a sum of `n` terms made a mean).
+    pub fn divided_by(&self, n: f64) -> Self {
+        Self {
+            position: self.position / n,
+            pose: self.pose / n,
+            contact: self.contact / n,
+            impulse: self.impulse / n,
+            object_velocity: self.object_velocity / n,
+            wrist_linear_velocity: self.wrist_linear_velocity / n,
+            wrist_angular_velocity: self.wrist_angular_velocity / n,
+            total: self.total / n,
+        }
     }
 }
 

@@ -4,11 +4,13 @@
 
 use crate::data::labels::GraspLabel;
 use crate::data::mesh::{object_spec, MeshCollision};
-use crate::env::config::GraspTaskConfig;
+use crate::data::motion_targets::MotionTarget;
+use crate::env::config::{GraspTaskConfig, MotionPhaseConfig};
 use crate::env::grasp_env::GraspEnv;
 use crate::env::reward::RewardTerms;
+use crate::env::ACTION_DIM;
+use crate::rng::{Rng, Xorshift};
 use crate::sim::hand_model::HandModel;
-use crate::sim::scenarios::Xorshift;
 use crate::sim::world::{HandWorld, SimConfig, SimError};
 use rayon::prelude::*;
 use std::path::Path;
@@ -16,7 +18,7 @@ use std::path::Path;
 /// Overwrites the 6 wrist actions of every row of `actions` (N × 51) with the rows of `wrist`
 /// (N × 6): a wrist controller (learned ψ) acting beside the grasp policy.
 pub fn replace_wrist_actions(actions: &mut [f32], wrist: &[f32]) {
-    for (row, w) in actions.chunks_mut(51).zip(wrist.chunks(6)) {
+    for (row, w) in actions.chunks_mut(ACTION_DIM).zip(wrist.chunks(6)) {
         row[..6].copy_from_slice(w);
     }
 }
@@ -193,12 +195,32 @@ impl VecEnv {
         Ok(())
     }
 
+    /// One motion target per environment, sampled (from the learner's generator `rng`) in the
+    /// ranges of `m` around its label's object grasp pose.
+    pub fn sample_motion_targets(
+        &self,
+        m: &MotionPhaseConfig,
+        rng: &mut Rng,
+    ) -> Vec<nalgebra::Isometry3<f64>> {
+        self.envs
+            .iter()
+            .map(|e| {
+                let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform();
+                let t = MotionTarget {
+                    displacement: std::array::from_fn(|k| u(m.position_min[k], m.position_max[k])),
+                    rotation_euler_xyz: std::array::from_fn(|_| u(m.angle_min, m.angle_max)),
+                };
+                t.target_pose(&e.label().object_grasp_pose).isometry()
+            })
+            .collect()
+    }
+
     /// Steps every environment with its action row (N × 51).
     pub fn step(&mut self, actions: &[f32]) -> Result<VecStep, SimError> {
         let envs = &mut self.envs;
         let outcomes = self.pool.install(|| {
             envs.par_iter_mut()
-                .zip(actions.par_chunks(51))
+                .zip(actions.par_chunks(ACTION_DIM))
                 .map(|(e, a)| e.step(a))
                 .collect::<Result<Vec<_>, SimError>>()
         })?;

@@ -4,5 +4,4 @@ pub mod grasp_test;
 pub mod interpenetration;
 pub mod label_ik;
 pub mod motion;
-pub mod recording;
 pub mod runner;

@@ -2,8 +2,8 @@
 //! pose; at the end the object must still be held, and its pose error is measured: MPE (m,
 //! position) and the geodesic distance of the orientations (rad, the angle of R_targetᵀ·R).
 
+use crate::data::episode::EpisodeRecord;
 use crate::env::vec_env::VecEnv;
-use crate::eval::recording::EpisodeRecord;
 use crate::eval::runner::{new_records, record_step, Controller};
 use crate::rl::checkpoint::PolicySnapshot;
 use nalgebra::Isometry3;

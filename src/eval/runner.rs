@@ -1,11 +1,12 @@
 //! Runs the grasp stability test on vectorised environments with a policy acting
 //! deterministically (the Gaussian mean).
 
+use crate::data::episode::EpisodeRecord;
 use crate::env::grasp_env::Phase;
 use crate::env::vec_env::VecEnv;
+use crate::env::ACTION_DIM;
 use crate::eval::grasp_test::{GraspTestResult, SlipTracker, StabilityProtocol};
 use crate::eval::interpenetration::{Interpenetration, InterpenetrationProbe};
-use crate::eval::recording::EpisodeRecord;
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::sim::world::SimError;
 use rayon::prelude::*;
@@ -31,7 +32,7 @@ impl Controller<'_> {
     pub fn act(&self, obs: &[f32], n: usize) -> Vec<f32> {
         match self {
             Self::Policy(p) => p.act_mean(obs, n),
-            Self::HoldLabel => vec![0.0; n * 51],
+            Self::HoldLabel => vec![0.0; n * ACTION_DIM],
         }
     }
 }
@@ -66,6 +67,7 @@ pub(crate) fn new_records(venv: &VecEnv, label_of: &impl Fn(usize) -> usize) -> 
             EpisodeRecord {
                 label: label_of(i),
                 object: e.label().object.id,
+                control_dt: e.world().config().control_dt(),
                 base_pose: [t.x, t.y, t.z, q[0], q[1], q[2], q[3]],
                 target_keypoints_object: e
                     .label()

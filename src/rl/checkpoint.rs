@@ -5,7 +5,7 @@
 use crate::rl::normalizer::ObsNormalizer;
 use crate::rl::policy::{evaluate, PolicyLayout};
 use crate::rl::ppo::LearnerState;
-use crate::rl::random::Rng;
+use crate::rng::Rng;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use std::path::Path;
 

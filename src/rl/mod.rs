@@ -5,5 +5,4 @@ pub mod checkpoint;
 pub mod normalizer;
 pub mod policy;
 pub mod ppo;
-pub mod random;
 pub mod torch_import;

@@ -6,7 +6,7 @@
 //! All parameters live in one flat f32 vector (layout below) so the optimiser, the checkpoints
 //! and plain-Rust inference share them; training builds burn tensors from the same vector.
 
-use crate::rl::random::Rng;
+use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 
 /// Negative slope of the LeakyReLU (PyTorch's default).

@@ -6,7 +6,7 @@
 //! [`crate::rl::policy`]. Knows nothing about hands.
 
 use crate::rl::policy::{action_std, evaluate, gaussian_log_prob, LayerShape, PolicyLayout};
-use crate::rl::random::Rng;
+use crate::rng::Rng;
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -286,20 +286,10 @@ impl Rollout {
 
     /// Samples actions for a batch of observations (envs × obs_dim): a = μ + σ·ε with the
     /// rollout's σ ([`PpoConfig::sampling_std`]). Stores the observation, action, mean,
-    /// log-prob (under that σ) and value; returns the actions. `deterministic` acts with the
-    /// mean (evaluation) and stores nothing.
-    pub fn act(
-        &mut self,
-        learner: &LearnerState,
-        obs: &[f32],
-        rng: &mut Rng,
-        deterministic: bool,
-    ) -> Vec<f32> {
+    /// log-prob (under that σ) and value; returns the actions.
+    pub fn act(&mut self, learner: &LearnerState, obs: &[f32], rng: &mut Rng) -> Vec<f32> {
         let l = &learner.layout;
         let (mean, value) = evaluate(&learner.params, l, obs, self.envs);
-        if deterministic {
-            return mean;
-        }
         let std = &self.std;
         let mut actions = mean.clone();
         for (i, a) in actions.iter_mut().enumerate() {
@@ -779,7 +769,7 @@ mod gradient_tests {
         let mut l = LearnerState::new(2, 1, &cfg, &mut rng);
         let mut r = Rollout::new(2, action_std(&l.params, &l.layout).to_vec());
         for _ in 0..3 {
-            let a = r.act(&l, &[0.1, 0.2, -0.3, 0.4], &mut rng, false);
+            let a = r.act(&l, &[0.1, 0.2, -0.3, 0.4], &mut rng);
             assert_eq!(a.len(), 2);
             r.record(&[1.0, -1.0], &[false, false]);
         }
@@ -804,7 +794,7 @@ mod gradient_tests {
             let mut r = Rollout::new(2, action_std(&l.params, &l.layout).to_vec());
             for step in 0..4 {
                 let x = step as f32 * 0.1;
-                r.act(&l, &[x, 0.2, -0.3, x], &mut rng, false);
+                r.act(&l, &[x, 0.2, -0.3, x], &mut rng);
                 r.record(&[step as f64, -1.0], &[false, false]);
             }
             update(&mut l, &r, &[0.0, 0.0], &cfg, &mut Rng::new(seed));
@@ -845,7 +835,7 @@ mod gradient_tests {
                 let mut r = Rollout::new(2, std);
                 for step in 0..4 {
                     let x = (step + it) as f32 * 0.1;
-                    let a = r.act(&l, &[x, 0.2, -0.3, x], &mut rng, false);
+                    let a = r.act(&l, &[x, 0.2, -0.3, x], &mut rng);
                     // Reward the actions near the mean: σ shrinks.
                     let means = evaluate(&l.params, &l.layout, &[x, 0.2, -0.3, x], 2).0;
                     let rewards: Vec<f64> = a

@@ -8,7 +8,7 @@
 //! `actor_distribution_state_dict.std` and `critic_architecture_state_dict`; the optimiser
 //! state is ignored.
 
-use crate::data::pickle::{parse_torch, TorchTensor, Value};
+use crate::io::pickle::{parse_torch, TorchTensor, Value};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::rl::policy::PolicyLayout;
 use std::collections::HashMap;
@@ -272,7 +272,7 @@ mod tests {
 
     #[test]
     fn tensor_views_past_their_storage_or_overflowing_are_refused_before_allocating() {
-        let dtype = crate::data::pickle::Dtype {
+        let dtype = crate::io::pickle::Dtype {
             kind: b'f',
             size: 8,
             little_endian: true,
@@ -306,7 +306,7 @@ mod tests {
 
     #[test]
     fn torch_globals_are_refused_in_joblib_files_and_bad_views_are_named() {
-        let e = crate::data::pickle::parse_joblib(&checkpoint_pickle()).unwrap_err();
+        let e = crate::io::pickle::parse_joblib(&checkpoint_pickle()).unwrap_err();
         assert!(e.to_string().contains("collections.OrderedDict"), "{e}");
         let mut bad = checkpoint_pickle();
         // Claim a storage of 5 elements: the view reaches element 5.

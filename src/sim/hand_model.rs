@@ -3,10 +3,15 @@
 //!
 //! Units: metres, kilograms, radians; every `origin` is the child frame in the parent frame.
 //! The built-in MANO mean-shape hand is `assets/hands/mano_mean.json` ([`HandModel::builtin_mano`]);
-//! [`crate::sim::urdf`] builds the same structure from a URDF file.
+//! [`urdf`](super::urdf) builds the same structure from a URDF file.
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// Generalised coordinates of the reference's MANO hand: the wrist's 3 translations and 3
+/// rotations (x, y, z, roll, pitch, yaw; m and rad), then 15 finger joints × 3 revolute axes (rad),
+/// in the order of `rsc/mano_double/mano.urdf`. Labels, recordings and the simulator speak it.
+pub const MANO_COORDS: usize = 51;
 
 /// A rigid transform written as translation (m) and URDF fixed-axis roll-pitch-yaw (rad).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -2,13 +2,11 @@
 //! PD control and contacts. Knows nothing about reinforcement learning.
 
 pub mod articulation;
-pub mod bench;
 pub mod convert;
 pub mod hand_geometry;
 pub mod hand_model;
 pub mod kinematics;
 pub mod object;
 pub mod rotation;
-pub mod scenarios;
 pub mod urdf;
 pub mod world;

@@ -178,6 +178,11 @@ pub fn check_count(key: &str, v: usize, lo: usize, hi: usize) -> Result<(), Stri
 }
 
 impl SimConfig {
+    /// Duration of one control step: `dt × substeps` (s).
+    pub fn control_dt(&self) -> f64 {
+        self.dt * self.substeps as f64
+    }
+
     /// Checks every setting against the range in which the simulation means something; the
     /// error names the key (`sim.…`), what was expected and what was given. A zero or negative
     /// step, for one, would freeze the physics and let every grasp "hold".

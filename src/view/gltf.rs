@@ -2,7 +2,7 @@
 //! (flat-shaded, non-indexed triangles) and colour, and one animation with a translation and a
 //! rotation channel per moving part, sampled at the control steps (linear interpolation).
 
-use crate::view::scene::{EpisodeScene, CONTROL_DT};
+use crate::view::scene::EpisodeScene;
 use serde_json::{json, Value};
 
 /// Binary buffer and the JSON entries that point into it.
@@ -81,7 +81,7 @@ pub fn episode_glb(scene: &EpisodeScene) -> Vec<u8> {
     let mut meshes = Vec::new();
     let mut nodes = Vec::new();
     let times: Vec<f32> = (0..scene.frames)
-        .map(|f| (f as f64 * CONTROL_DT) as f32)
+        .map(|f| (f as f64 * scene.control_dt) as f32)
         .collect();
     let time_acc = b.accessor(&times, "SCALAR", 1, true, false);
     let mut samplers = Vec::new();

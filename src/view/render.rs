@@ -3,7 +3,7 @@
 use crate::view::font::draw_text;
 use crate::view::png::Image;
 use crate::view::raster::{Camera, Canvas};
-use crate::view::scene::{EpisodeScene, CONTROL_DT};
+use crate::view::scene::EpisodeScene;
 
 /// Background colour of rendered frames.
 pub const BACKGROUND: [u8; 3] = [236, 240, 244];
@@ -33,7 +33,7 @@ pub fn render_frame(
         Some(2) => "motion",
         _ => "grasp",
     };
-    let caption = format!("step {f} t {:.2}s {phase}", f as f64 * CONTROL_DT);
+    let caption = format!("step {f} t {:.2}s {phase}", f as f64 * scene.control_dt);
     let scale = (width / 200).max(1);
     draw_text(&mut c.image, 4, 4, &caption, scale, [20, 20, 20]);
     c.image

@@ -2,10 +2,10 @@
 //! every step, the object at its recorded pose, the table, and the label's target keypoints
 //! carried with the object. World frame, m.
 
+use crate::data::episode::EpisodeRecord;
 use crate::data::labels::LabelObject;
 use crate::data::mesh::TriMesh;
 use crate::data::objects::{Catalogue, CollisionKind};
-use crate::eval::recording::EpisodeRecord;
 use crate::sim::hand_model::{HandModel, Shape};
 use crate::sim::kinematics::Kinematics;
 use crate::sim::rotation::{isometry_from_xyz_rpy, quat_from_wxyz};
@@ -13,9 +13,6 @@ use crate::sim::world::{TABLE_CENTER, TABLE_HALF_EXTENTS};
 use crate::view::mesh::ViewMesh;
 use nalgebra::{Isometry3, Point3, Translation3};
 use std::path::Path;
-
-/// Control step duration of recorded episodes (s).
-pub const CONTROL_DT: f64 = 0.03;
 
 /// Colours (sRGB) of the scene's kinds of parts.
 pub const HAND_COLOR: [u8; 3] = [224, 172, 140];
@@ -58,6 +55,8 @@ pub struct EpisodeScene {
     pub parts: Vec<ScenePart>,
     /// Frames (recorded control steps).
     pub frames: usize,
+    /// Duration of one frame: the recording's control step (s).
+    pub control_dt: f64,
     /// Per frame: contact links touching the object.
     pub touching: Vec<Vec<bool>>,
     /// Per frame: 0 grasp phase, 1 test phase, 2 motion phase (as recorded).
@@ -214,6 +213,7 @@ impl EpisodeScene {
         Ok(Self {
             parts,
             frames: record.len(),
+            control_dt: record.control_dt,
             touching: record
                 .contacts
                 .iter()

@@ -12,7 +12,7 @@
 //! `torch.{Float,Double}Storage` and persistent storage ids; tensors come back as
 //! [`TorchTensor`] descriptions whose bytes the caller reads from the zip.
 
-use crate::data::arrays::Array;
+use crate::io::array::Array;
 
 /// An error in a pickle stream: byte offset, opcode (when one was being read) and what was
 /// expected.

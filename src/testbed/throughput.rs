@@ -1,10 +1,11 @@
 //! Simulator throughput measurement shared by `dgrasp bench sim` and the criterion bench.
 
+use crate::rng::Xorshift;
 use crate::sim::hand_model::HandModel;
-use crate::sim::scenarios::{
-    palm_hold_targets, random_finger_targets, reset_free, reset_palm_hold, Xorshift,
-};
 use crate::sim::world::{HandWorld, PdGains, SimConfig, SimError};
+use crate::testbed::scenes::{
+    palm_hold_targets, random_finger_targets, reset_free, reset_palm_hold,
+};
 use rayon::prelude::*;
 use std::time::Instant;
 

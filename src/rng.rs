@@ -1,5 +1,10 @@
-//! A small seedable generator for action noise, shuffling and initialisation; its state is
-//! saved in checkpoints so a resumed run draws the same numbers.
+//! The crate's seedable random generators; their states are saved in checkpoints so a resumed
+//! run draws the same numbers.
+//!
+//! [`Rng`] (SplitMix64) draws the learner's numbers: action noise, minibatch shuffles, network
+//! initialisation. [`Xorshift`] (xorshift64*) draws the task's: label and initial-pose noise,
+//! target sampling, synthetic grasps, test-scene targets. They stay two generators because
+//! every committed policy and figure was produced with these exact sequences.
 
 use serde::{Deserialize, Serialize};
 
@@ -46,5 +51,29 @@ impl Rng {
             p.swap(i, j);
         }
         p
+    }
+}
+
+/// A small deterministic random generator (xorshift64*) for reproducible targets.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Xorshift(u64);
+
+impl Xorshift {
+    /// Seeds the generator (a zero seed is replaced by a fixed constant).
+    pub fn new(seed: u64) -> Self {
+        Self(if seed == 0 {
+            0x9E37_79B9_7F4A_7C15
+        } else {
+            seed
+        })
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let v = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        (v >> 11) as f64 / (1u64 << 53) as f64
     }
 }

@@ -4,6 +4,7 @@
 //! - `palm_hold`: the hand turned palm up above the table with a box resting on its palm and the
 //!   fingers closed around it; the wrist then lifts the box and holds it.
 
+use crate::rng::Xorshift;
 use crate::sim::hand_model::HandModel;
 use crate::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
 use crate::sim::world::{HandState, HandWorld, ObjectState, SimError};
@@ -11,30 +12,6 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// Wrist base height above the ground for the scenarios (m): 0.2 m above the table top.
 pub const SCENARIO_BASE_Z: f64 = 0.7;
-
-/// A small deterministic random generator (xorshift64*) for reproducible targets.
-#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Xorshift(u64);
-
-impl Xorshift {
-    /// Seeds the generator (a zero seed is replaced by a fixed constant).
-    pub fn new(seed: u64) -> Self {
-        Self(if seed == 0 {
-            0x9E37_79B9_7F4A_7C15
-        } else {
-            seed
-        })
-    }
-
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let v = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        (v >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// Random finger targets within the joint limits (wrist coordinates left at 0).
 pub fn random_finger_targets(model: &HandModel, rng: &mut Xorshift) -> Vec<f64> {

@@ -5,37 +5,11 @@
 //! keyed by object id holding per-object arrays; they are stacked over objects in file order and
 //! given a `label_object_id` column, exactly as the release's npz files are laid out.
 
-use crate::data::pickle::{parse_joblib, Value};
+use crate::io::array::Array;
+use crate::io::pickle::{parse_joblib, Value};
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::Path;
-
-/// A numeric array from an npz file, converted to f64, row-major.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Array {
-    /// Shape (numpy order).
-    pub shape: Vec<usize>,
-    /// Values, row-major (C order).
-    pub data: Vec<f64>,
-}
-
-impl Array {
-    /// Number of rows (first dimension; 1 for a scalar).
-    pub fn rows(&self) -> usize {
-        self.shape.first().copied().unwrap_or(1)
-    }
-
-    /// Number of values per row.
-    pub fn row_len(&self) -> usize {
-        self.shape.iter().skip(1).product()
-    }
-
-    /// Row `i` as a slice.
-    pub fn row(&self, i: usize) -> &[f64] {
-        let n = self.row_len();
-        &self.data[i * n..(i + 1) * n]
-    }
-}
 
 /// An error reading an array file, naming the file and the array (or `archive`).
 #[derive(Debug, thiserror::Error)]

@@ -1,7 +1,8 @@
 //! Recorded episodes: per control step the hand configuration, keypoints, object pose, contacts
 //! and phase, written as npz; and their conversion to GraspXL's sequence layout (MANO axis-angle).
 
-use crate::data::arrays::{Array, ArrayError, ArrayFile};
+use crate::io::{Array, ArrayError, ArrayFile};
+use crate::sim::hand_model::MANO_COORDS;
 use crate::sim::rotation::euler_xyz_to_quat;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use std::path::Path;
@@ -13,6 +14,8 @@ pub struct EpisodeRecord {
     pub label: usize,
     /// Object id.
     pub object: u32,
+    /// Duration of one recorded step: the control step (s).
+    pub control_dt: f64,
     /// The hand base (initial wrist frame), world: position (3), quaternion w, x, y, z (4).
     pub base_pose: [f64; 7],
     /// Per step: hand coordinates (51, base-relative).
@@ -55,7 +58,7 @@ impl EpisodeRecord {
         let mut f = ArrayFile::default();
         let obj: Vec<Vec<f64>> = self.object_pose.iter().map(|p| p.to_vec()).collect();
         for (name, a) in [
-            ("qpos", array(&self.qpos, 51)),
+            ("qpos", array(&self.qpos, MANO_COORDS)),
             ("keypoints", array(&self.keypoints, 63)),
             ("object_pose", array(&obj, 7)),
             ("contacts", array(&self.contacts, 16)),
@@ -88,6 +91,13 @@ impl EpisodeRecord {
                     data: vec![self.label as f64, self.object as f64],
                 },
             ),
+            (
+                "control_dt",
+                Array {
+                    shape: vec![1],
+                    data: vec![self.control_dt],
+                },
+            ),
         ] {
             f.arrays.insert(name.to_string(), a);
         }
@@ -110,11 +120,20 @@ impl EpisodeRecord {
         let obj = rows("object_pose", 7)?;
         let base = f.get_shaped("base_pose", 7, 1)?;
         let label = f.get_shaped("label", 2, 1)?;
+        let control_dt = f.get_shaped("control_dt", 1, 1)?.data[0];
+        if !(control_dt.is_finite() && control_dt > 0.0) {
+            return Err(ArrayError {
+                file: f.file.clone(),
+                field: "control_dt".into(),
+                message: format!("expected a positive control step (s), got {control_dt}"),
+            });
+        }
         Ok(Self {
             label: label.data[0] as usize,
             object: label.data[1] as u32,
+            control_dt,
             base_pose: std::array::from_fn(|k| base.data[k]),
-            qpos: rows("qpos", 51)?,
+            qpos: rows("qpos", MANO_COORDS)?,
             keypoints: rows("keypoints", 63)?,
             object_pose: obj.iter().map(|r| std::array::from_fn(|k| r[k])).collect(),
             contacts: rows("contacts", 16)?,
@@ -224,6 +243,7 @@ mod tests {
         let mut e = EpisodeRecord {
             label: 3,
             object: 101,
+            control_dt: 0.028_86,
             base_pose: [0.4, 0.1, 0.7, 1.0, 0.0, 0.0, 0.0],
             target_keypoints_object: (0..63).map(|i| i as f64 * 2e-3).collect(),
             ..Default::default()
@@ -247,5 +267,15 @@ mod tests {
         assert_eq!(g.arrays["right_hand.pose"].shape, vec![5, 45]);
         // Identity base: the wrist translation is the first three coordinates.
         assert!((g.arrays["right_hand.trans"].data[3] - (0.4 + 0.1)).abs() < 1e-12);
+
+        // A file without its control step is refused, naming the array.
+        let mut arrays = e.to_arrays();
+        arrays.arrays.remove("control_dt");
+        arrays.write_npz(&p, &[]).unwrap();
+        let err = EpisodeRecord::read(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("control_dt") && err.contains("missing"),
+            "{err}"
+        );
     }
 }

@@ -1,0 +1,10 @@
+//! File formats that know nothing of hands or grasps: numeric arrays ([`array`]), npz archives
+//! and joblib-pickled array dicts ([`array_file`]), and the safe pickle reader ([`pickle`]) that
+//! both the label loader and the PyTorch policy importer use.
+
+pub mod array;
+pub mod array_file;
+pub mod pickle;
+
+pub use array::Array;
+pub use array_file::{ArrayError, ArrayFile};

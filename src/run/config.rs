@@ -1,0 +1,171 @@
+//! The run configuration: everything a training run is configured by ([`TrainConfig`], written
+//! resolved into the run directory as `config.json`), its `--set key.path=value` overrides and
+//! its validation.
+
+use crate::data::mesh::MeshCollision;
+use crate::env::config::GraspTaskConfig;
+use crate::eval::grasp_test::StabilityProtocol;
+use crate::rl::checkpoint::read_json;
+use crate::rl::ppo::PpoConfig;
+use crate::sim::world::SimConfig;
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Everything a run is configured by (written resolved into the run dir).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Simulator.
+    pub sim: SimConfig,
+    /// Task (reward, actions, episode, ablations).
+    pub task: GraspTaskConfig,
+    /// PPO.
+    pub ppo: PpoConfig,
+    /// Environments per label (reference: 10).
+    pub envs_per_label: usize,
+    /// PPO iterations.
+    pub iterations: usize,
+    /// Checkpoint every K iterations (and at the end).
+    pub checkpoint_every: usize,
+    /// Run the stability test on the training labels every K iterations (0: only at the end).
+    pub eval_every: usize,
+    /// Normalise observations (off in the reference).
+    pub obs_normalization: bool,
+    /// Mesh objects as convex hulls (`hull`) or convex decompositions (`decomposition`).
+    pub mesh_collision: String,
+    /// Random seed.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            sim: SimConfig::default(),
+            task: GraspTaskConfig::default(),
+            ppo: PpoConfig::default(),
+            envs_per_label: 10,
+            iterations: 300,
+            checkpoint_every: 10,
+            eval_every: 50,
+            obs_normalization: false,
+            mesh_collision: "hull".into(),
+            seed: 1,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Checks every setting (simulator, task, PPO, run) against its meaningful range, once,
+    /// where a config is built or loaded; the error names the key and what was expected.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        use crate::sim::world::check_count;
+        self.sim
+            .validate()
+            .and_then(|()| self.task.validate())
+            .and_then(|()| self.ppo.validate())
+            .and_then(|()| check_count("envs_per_label", self.envs_per_label, 1, 10_000))
+            .and_then(|()| check_count("iterations", self.iterations, 0, 10_000_000))
+            .map_err(anyhow::Error::msg)?;
+        mesh_collision(&self.mesh_collision)?;
+        Ok(())
+    }
+
+    /// The stability test's schedule for this config's episode and physics step.
+    pub fn stability_protocol(&self) -> anyhow::Result<StabilityProtocol> {
+        StabilityProtocol::new(
+            self.task.grasp_steps,
+            self.task.trail_steps,
+            self.sim.dt,
+            self.sim.substeps,
+        )
+    }
+
+    /// Reads and validates a config file (a run dir's `config.json` or a `--config`).
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let cfg: Self = read_json(path)?;
+        cfg.validate()
+            .with_context(|| format!("{}: invalid config", path.display()))?;
+        Ok(cfg)
+    }
+}
+
+impl TrainConfig {
+    /// The config read from `file` (default: the built-in values), with `sets` (`key.path=value`,
+    /// in order) applied on top, not yet validated (the caller may still change fields).
+    pub fn resolve(file: Option<&Path>, sets: &[&str]) -> anyhow::Result<Self> {
+        let base = match file {
+            Some(p) => {
+                let v: serde_json::Value = read_json(p)?;
+                serde_json::from_value(v)
+                    .with_context(|| format!("{}: not a train-grasp config", p.display()))?
+            }
+            None => Self::default(),
+        };
+        base.with_sets(sets)
+    }
+
+    /// This config with `sets` applied in order, not yet validated.
+    pub fn with_sets(self, sets: &[&str]) -> anyhow::Result<Self> {
+        if sets.is_empty() {
+            return Ok(self);
+        }
+        let mut value = serde_json::to_value(self)?;
+        for s in sets {
+            apply_set(&mut value, s)?;
+        }
+        serde_json::from_value(value).context("--set values")
+    }
+}
+
+/// Applies `key.path=value` to a JSON value (the value parsed as JSON, else taken as a string).
+pub fn apply_set(config: &mut serde_json::Value, set: &str) -> anyhow::Result<()> {
+    let (key, raw) = set
+        .split_once('=')
+        .ok_or_else(|| anyhow::anyhow!("--set {set}: expected KEY=VALUE"))?;
+    let value: serde_json::Value =
+        serde_json::from_str(raw).unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
+    let mut node = config;
+    let parts: Vec<&str> = key.split('.').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let obj = node
+            .as_object_mut()
+            .ok_or_else(|| anyhow::anyhow!("--set {key}: '{part}' is not inside an object"))?;
+        if !obj.contains_key(*part) {
+            anyhow::bail!(
+                "--set {key}: unknown key '{part}', expected one of {:?}",
+                obj.keys().collect::<Vec<_>>()
+            );
+        }
+        if i + 1 == parts.len() {
+            obj.insert(part.to_string(), value);
+            return Ok(());
+        }
+        node = obj.get_mut(*part).expect("checked");
+    }
+    unreachable!("split yields at least one part")
+}
+
+/// Parses the mesh-collision setting.
+pub fn mesh_collision(name: &str) -> anyhow::Result<MeshCollision> {
+    match name {
+        "hull" => Ok(MeshCollision::ConvexHull),
+        "decomposition" => Ok(MeshCollision::ConvexDecomposition),
+        other => anyhow::bail!("mesh_collision '{other}': expected 'hull' or 'decomposition'"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrainConfig;
+
+    /// `configs/train-grasp.json` spells out the built-in defaults (the reference's reward
+    /// weights, PPO and simulator settings): it must stay equal to them.
+    #[test]
+    fn the_shipped_default_config_equals_the_built_in_defaults() {
+        let shipped: TrainConfig =
+            serde_json::from_str(include_str!("../../configs/train-grasp.json"))
+                .expect("configs/train-grasp.json parses as a train-grasp config");
+        assert_eq!(shipped, TrainConfig::default());
+    }
+}

@@ -1,0 +1,35 @@
+//! Which labels a run or an evaluation uses: a label file (default: the built-in demo set),
+//! optionally one object's labels, each with its index in the file.
+
+use crate::data::labels::{GraspLabel, LabelSet};
+use crate::data::objects::Catalogue;
+use std::path::Path;
+
+/// Built-in demo labels (the README's main job trains and evaluates on them).
+pub const DEMO_LABELS: &str = "assets/labels/demo_labels.npz";
+
+/// Loads the labels of a run (optionally one object).
+pub fn load_labels(path: &Path, object: Option<u32>) -> anyhow::Result<Vec<GraspLabel>> {
+    Ok(load_labels_indexed(path, object)?.1)
+}
+
+/// As [`load_labels`], with each label's index in the file.
+pub fn load_labels_indexed(
+    path: &Path,
+    object: Option<u32>,
+) -> anyhow::Result<(Vec<usize>, Vec<GraspLabel>)> {
+    let set = LabelSet::load_with(path, &Catalogue::builtin())?;
+    let (index, labels): (Vec<usize>, Vec<GraspLabel>) = set
+        .labels
+        .into_iter()
+        .enumerate()
+        .filter(|(_, l)| object.is_none_or(|o| l.object.id == o))
+        .unzip();
+    anyhow::ensure!(
+        !labels.is_empty(),
+        "{}: no labels{}",
+        path.display(),
+        object.map_or(String::new(), |o| format!(" for object {o}"))
+    );
+    Ok((index, labels))
+}

@@ -1,0 +1,12 @@
+//! The run layer between the command line and the library: run configs and their `--set`
+//! overrides ([`config`]), label selection ([`labels`]), loading trained policies ([`policy`]),
+//! run directories ([`run_dir`]), the training loop ([`train`]) and what it logs ([`metrics`],
+//! [`tensorboard`]). The `cli` commands parse arguments into these and print what they return.
+
+pub mod config;
+pub mod labels;
+pub mod metrics;
+pub mod policy;
+pub mod run_dir;
+pub mod tensorboard;
+pub mod train;

@@ -1,0 +1,481 @@
+//! The training loop of `train-grasp` and `train-motion`, one PPO iteration at a time:
+//! [`Trainer::iterate`] collects a rollout of every environment's episode, updates the
+//! learner, runs the stability test when due and writes the metrics and the checkpoint.
+//!
+//! The learner's role follows `task.motion.controller`: the grasp policy (51 actions; with a
+//! motion phase driven by ψ, or by the grasp policy itself for Flat-RL), or a learned ψ (6 wrist
+//! actions) acting beside a frozen grasp policy.
+
+use crate::env::config::MotionController;
+use crate::env::reward::RewardTerms;
+use crate::env::vec_env::{replace_wrist_actions, VecEnv, VecStep};
+use crate::env::ACTION_DIM;
+use crate::eval::grasp_test::{GraspTestTotals, StabilityProtocol};
+use crate::eval::runner::{grasp_stability, Controller};
+use crate::rl::checkpoint::{write_json_atomic, Checkpoint, PolicySnapshot};
+use crate::rl::normalizer::ObsNormalizer;
+use crate::rl::policy::evaluate;
+use crate::rl::ppo::{update, LearnerState, Rollout};
+use crate::rng::Rng;
+use crate::run::config::{mesh_collision, TrainConfig};
+use crate::run::labels::load_labels;
+use crate::run::metrics::{truncate_csv, IterationMetrics};
+use crate::run::policy::{load_policy, MOTION_POLICY_FILE};
+use crate::run::run_dir::{newest_checkpoint, RunInputs};
+use crate::run::tensorboard::EventWriter;
+use crate::sim::hand_model::HandModel;
+use anyhow::Context;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Wrist actions of a learned ψ (translation and rotation).
+const WRIST_ACTIONS: usize = 6;
+
+/// How a run starts: fresh (optionally from a policy's networks) or from its newest checkpoint.
+#[derive(Clone, Debug)]
+pub enum Start {
+    /// A fresh learner; `from` names a policy whose networks, std and observation statistics
+    /// it starts from (for a learned ψ: the frozen grasp policy).
+    Fresh {
+        /// Policy to start from (a run or policy directory, or a policy/checkpoint file).
+        from: Option<PathBuf>,
+    },
+    /// Continue from the newest usable checkpoint of the run directory.
+    Resume,
+}
+
+/// Which policy the learner is.
+enum Role {
+    /// The grasp policy (all 51 actions).
+    Grasp,
+    /// A learned ψ: 6 wrist actions in the motion phase, beside this frozen grasp policy.
+    Wrist(PolicySnapshot),
+}
+
+/// A training run in progress.
+pub struct Trainer {
+    cfg: TrainConfig,
+    dir: PathBuf,
+    venv: VecEnv,
+    role: Role,
+    learner: LearnerState,
+    normalizer: Option<ObsNormalizer>,
+    rng: Rng,
+    protocol: StabilityProtocol,
+    events: EventWriter,
+    labels: usize,
+    iteration: usize,
+    env_steps: u64,
+}
+
+/// What one iteration's rollout gathered besides the rollout itself.
+struct Collected {
+    rollout: Rollout,
+    metrics: IterationMetrics,
+    collect_s: f64,
+}
+
+impl Trainer {
+    /// Opens the run in `dir` (created by [`crate::run::run_dir::create_run_dir`] for a fresh
+    /// run) with `cfg` and `inputs`, its environments on `threads` threads.
+    pub fn open(
+        dir: &Path,
+        cfg: TrainConfig,
+        inputs: &RunInputs,
+        threads: usize,
+        start: Start,
+    ) -> anyhow::Result<Self> {
+        let data_dir = inputs.data.clone().or_else(crate::data::default_data_dir);
+        let labels = load_labels(&inputs.labels, inputs.object)?;
+        let mut venv = VecEnv::new(
+            &HandModel::builtin_mano(),
+            &cfg.sim,
+            &cfg.task,
+            &labels,
+            cfg.envs_per_label,
+            data_dir.as_deref(),
+            mesh_collision(&cfg.mesh_collision)?,
+            threads,
+            cfg.seed,
+        )?;
+        let role = Self::role(dir, &cfg, &venv, &start)?;
+        let (obs_dim, act_dim) = match role {
+            Role::Grasp => (venv.observation_dim(), ACTION_DIM),
+            Role::Wrist(_) => (venv.motion_observation_dim(), WRIST_ACTIONS),
+        };
+        let learner = match &start {
+            Start::Resume => resume_learner(dir, &cfg, &mut venv, obs_dim, act_dim)?,
+            Start::Fresh { from } => {
+                let from = from.as_deref().filter(|_| matches!(role, Role::Grasp));
+                fresh_learner(&cfg, obs_dim, act_dim, from)?
+            }
+        };
+        truncate_csv(&dir.join("metrics.csv"), learner.iteration)?;
+        Ok(Self {
+            protocol: cfg.stability_protocol()?,
+            events: EventWriter::open(&dir.join("events"), learner.iteration)?,
+            cfg,
+            dir: dir.to_path_buf(),
+            venv,
+            role,
+            learner: learner.state,
+            normalizer: learner.normalizer,
+            rng: learner.rng,
+            labels: labels.len(),
+            iteration: learner.iteration,
+            env_steps: learner.env_steps,
+        })
+    }
+
+    /// The learner's role; for a learned ψ the frozen grasp policy is read (from `--from`, or
+    /// the run's own `policy.json` when resuming) and kept as the run's `policy.json`.
+    fn role(dir: &Path, cfg: &TrainConfig, venv: &VecEnv, start: &Start) -> anyhow::Result<Role> {
+        if cfg.task.motion.controller != MotionController::Learned {
+            return Ok(Role::Grasp);
+        }
+        anyhow::ensure!(
+            cfg.task.motion.steps > 0,
+            "task.motion.controller = learned needs a motion phase (task.motion.steps > 0)"
+        );
+        let path = match start {
+            Start::Resume => dir.to_path_buf(),
+            Start::Fresh { from } => from.clone().ok_or_else(|| {
+                anyhow::anyhow!(
+                    "task.motion.controller = learned: give the grasp policy with --from"
+                )
+            })?,
+        };
+        let (p, _) = load_policy(&path)?;
+        anyhow::ensure!(
+            p.layout.obs_dim == venv.observation_dim(),
+            "{}: the grasp policy observes {} values, this task {}",
+            path.display(),
+            p.layout.obs_dim,
+            venv.observation_dim()
+        );
+        write_json_atomic(&dir.join("policy.json"), &p)?;
+        Ok(Role::Wrist(p))
+    }
+
+    /// The run's config.
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
+    }
+
+    /// Number of labels trained on.
+    pub fn labels(&self) -> usize {
+        self.labels
+    }
+
+    /// Number of environments.
+    pub fn envs(&self) -> usize {
+        self.venv.len()
+    }
+
+    /// Iterations completed.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    /// Whether the configured number of iterations is done.
+    pub fn done(&self) -> bool {
+        self.iteration >= self.cfg.iterations
+    }
+
+    /// One PPO iteration: collect, update, evaluate (when due), log and checkpoint (when due).
+    pub fn iterate(&mut self) -> anyhow::Result<IterationMetrics> {
+        let Collected {
+            rollout,
+            mut metrics,
+            collect_s,
+        } = self.collect()?;
+        let total = (self.cfg.task.episode_steps() * self.venv.len()) as f64;
+        metrics.env_steps_per_s = total / collect_s;
+        self.env_steps += total as u64;
+        metrics.env_steps = self.env_steps;
+        self.update(&rollout, &mut metrics);
+        self.iteration += 1;
+        metrics.test_success = self.evaluate()?;
+        metrics.append_csv(&self.dir.join("metrics.csv"))?;
+        self.events.scalars(self.iteration, &metrics.scalars())?;
+        if self
+            .iteration
+            .is_multiple_of(self.cfg.checkpoint_every.max(1))
+            || self.done()
+        {
+            self.checkpoint()?;
+        }
+        Ok(metrics)
+    }
+
+    /// Every environment's episode under the sampling policy: the rollout, the reward terms'
+    /// means and the motion errors at the episode's end.
+    fn collect(&mut self) -> anyhow::Result<Collected> {
+        let t0 = Instant::now();
+        let n_envs = self.venv.len();
+        let motion = self.cfg.task.motion.clone();
+        let grasp_steps = self.cfg.task.grasp_steps;
+        self.venv.reset(true)?;
+        let mut rollout = Rollout::new(n_envs, self.cfg.ppo.sampling_std(&self.learner));
+        let mut metrics = IterationMetrics {
+            iteration: self.iteration + 1,
+            ..Default::default()
+        };
+        let nan_before = self.venv.nan_resets;
+        // Flat-RL and learned ψ observe the target from the first step: sample it up front.
+        let mut targets = None;
+        if motion.steps > 0 && motion.controller != MotionController::Psi {
+            let t = self.venv.sample_motion_targets(&motion, &mut self.rng);
+            self.venv.set_motion_targets(&t)?;
+            targets = Some(t);
+        }
+        let mut sums = RewardTerms::default();
+        let mut learner_reward = 0.0;
+        for step in 0..self.cfg.task.episode_steps() {
+            let (actions, learner_acted) = self.act(&mut rollout, step >= grasp_steps);
+            let out = self.venv.step(&actions)?;
+            let rewards = self.learner_rewards(&out);
+            if learner_acted {
+                rollout.record(rewards, &out.dones);
+            }
+            for (t, r) in out.terms.iter().zip(rewards) {
+                learner_reward += r;
+                sums.accumulate(t);
+            }
+            if step + 1 == grasp_steps {
+                metrics.contact_ratio_end_of_grasp =
+                    out.terms.iter().map(|t| t.contact).sum::<f64>() / n_envs as f64;
+                if motion.steps > 0 {
+                    let t = match targets.take() {
+                        Some(t) => t,
+                        None => self.venv.sample_motion_targets(&motion, &mut self.rng),
+                    };
+                    self.venv.enter_motion_mode(&t, motion.freeze_fingers)?;
+                }
+            }
+        }
+        let total = (self.cfg.task.episode_steps() * n_envs) as f64;
+        metrics.mean_reward = learner_reward / total;
+        metrics.terms = sums.divided_by(total);
+        (metrics.motion_mpe_m, metrics.motion_geodesic_rad) = self.motion_errors();
+        metrics.nan_resets = self.venv.nan_resets - nan_before;
+        Ok(Collected {
+            rollout,
+            metrics,
+            collect_s: t0.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The actions of one step (N × 51) and whether the learner chose them (a learned ψ acts
+    /// only in the motion phase; before it the frozen grasp policy acts alone, by its mean).
+    fn act(&mut self, rollout: &mut Rollout, motion_phase: bool) -> (Vec<f32>, bool) {
+        let n_envs = self.venv.len();
+        let mut obs = Vec::new();
+        self.venv.observe(&mut obs);
+        match &self.role {
+            Role::Wrist(grasp) => {
+                let mut actions = grasp.act_mean(&obs, n_envs);
+                if motion_phase {
+                    let mut motion_obs = Vec::new();
+                    self.venv.observe_motion(&mut motion_obs);
+                    if let Some(n) = &mut self.normalizer {
+                        n.update(&motion_obs);
+                        n.apply(&mut motion_obs);
+                    }
+                    let wrist = rollout.act(&self.learner, &motion_obs, &mut self.rng);
+                    replace_wrist_actions(&mut actions, &wrist);
+                }
+                (actions, motion_phase)
+            }
+            Role::Grasp => {
+                if let Some(n) = &mut self.normalizer {
+                    n.update(&obs);
+                    n.apply(&mut obs);
+                }
+                (rollout.act(&self.learner, &obs, &mut self.rng), true)
+            }
+        }
+    }
+
+    /// The learner's reward of a step: the motion reward for a learned ψ, else the grasp reward.
+    fn learner_rewards<'a>(&self, out: &'a VecStep) -> &'a [f64] {
+        match self.role {
+            Role::Wrist(_) => &out.motion_rewards,
+            Role::Grasp => &out.rewards,
+        }
+    }
+
+    /// Mean position (m) and geodesic (rad) error of the objects to their motion targets
+    /// (NaN without a motion phase).
+    fn motion_errors(&self) -> (f64, f64) {
+        if self.cfg.task.motion.steps == 0 {
+            return (f64::NAN, f64::NAN);
+        }
+        let errors: Vec<(f64, f64)> = self
+            .venv
+            .envs()
+            .iter()
+            .map(|e| crate::eval::motion::pose_error(&e.object_pose(), &e.motion_target()))
+            .collect();
+        let n = errors.len().max(1) as f64;
+        (
+            errors.iter().map(|e| e.0).sum::<f64>() / n,
+            errors.iter().map(|e| e.1).sum::<f64>() / n,
+        )
+    }
+
+    /// The PPO update on `rollout`, bootstrapped from the value of the final observation.
+    fn update(&mut self, rollout: &Rollout, metrics: &mut IterationMetrics) {
+        let mut obs = Vec::new();
+        match self.role {
+            Role::Wrist(_) => self.venv.observe_motion(&mut obs),
+            Role::Grasp => self.venv.observe(&mut obs),
+        }
+        if let Some(n) = &self.normalizer {
+            n.apply(&mut obs);
+        }
+        let last_values = evaluate(
+            &self.learner.params,
+            &self.learner.layout,
+            &obs,
+            self.venv.len(),
+        )
+        .1;
+        let t = Instant::now();
+        let stats = update(
+            &mut self.learner,
+            rollout,
+            &last_values,
+            &self.cfg.ppo,
+            &mut self.rng,
+        );
+        metrics.update_s = t.elapsed().as_secs_f64();
+        metrics.surrogate_loss = stats.surrogate_loss;
+        metrics.value_loss = stats.value_loss;
+        metrics.kl = stats.kl;
+        metrics.grad_norm = stats.grad_norm;
+        metrics.learning_rate = stats.learning_rate;
+        metrics.mean_std = stats.mean_std;
+    }
+
+    /// The learner as a policy.
+    fn policy(&self) -> PolicySnapshot {
+        PolicySnapshot {
+            layout: self.learner.layout.clone(),
+            params: self.learner.params.clone(),
+            normalizer: self.normalizer.clone(),
+        }
+    }
+
+    /// Stability-test success on the training labels when due (every `eval_every` iterations
+    /// and at the end; never for a learned ψ), else NaN.
+    fn evaluate(&mut self) -> anyhow::Result<f64> {
+        let due = self.done()
+            || (self.cfg.eval_every > 0 && self.iteration.is_multiple_of(self.cfg.eval_every));
+        if !due || matches!(self.role, Role::Wrist(_)) {
+            return Ok(f64::NAN);
+        }
+        let per_label = self.cfg.envs_per_label;
+        let policy = self.policy();
+        let results = grasp_stability(
+            &mut self.venv,
+            &Controller::Policy(&policy),
+            &self.protocol,
+            |i| i / per_label,
+            None,
+            false,
+        )?
+        .0;
+        Ok(GraspTestTotals::of(&results).success)
+    }
+
+    /// Writes `checkpoints/iter_NNNNN.json`, `checkpoints/latest.json` and the policy file.
+    fn checkpoint(&self) -> anyhow::Result<()> {
+        let ck = Checkpoint {
+            iteration: self.iteration,
+            learner: self.learner.clone(),
+            normalizer: self.normalizer.clone(),
+            rng: self.rng.clone(),
+            env_rngs: self.venv.rng_states(),
+            env_steps: self.env_steps,
+        };
+        let checkpoints = self.dir.join("checkpoints");
+        write_json_atomic(
+            &checkpoints.join(format!("iter_{:05}.json", self.iteration)),
+            &ck,
+        )?;
+        write_json_atomic(&checkpoints.join("latest.json"), &ck)?;
+        let policy_file = match self.role {
+            Role::Wrist(_) => MOTION_POLICY_FILE,
+            Role::Grasp => "policy.json",
+        };
+        write_json_atomic(&self.dir.join(policy_file), &self.policy())
+    }
+}
+
+/// A learner with its generator and counters, fresh or from a checkpoint.
+struct LearnerStart {
+    state: LearnerState,
+    normalizer: Option<ObsNormalizer>,
+    rng: Rng,
+    iteration: usize,
+    env_steps: u64,
+}
+
+/// A fresh learner seeded by `cfg.seed`, its networks and observation statistics optionally
+/// taken from the policy `from`.
+fn fresh_learner(
+    cfg: &TrainConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    from: Option<&Path>,
+) -> anyhow::Result<LearnerStart> {
+    let mut rng = Rng::new(cfg.seed);
+    let mut state = LearnerState::new(obs_dim, act_dim, &cfg.ppo, &mut rng);
+    let mut normalizer = cfg.obs_normalization.then(|| ObsNormalizer::new(obs_dim));
+    if let Some(from) = from {
+        let (p, _) = load_policy(from)?;
+        anyhow::ensure!(
+            p.layout == state.layout,
+            "{}: its networks ({} observations, {} parameters) differ from this run's \
+             ({obs_dim}, {})",
+            from.display(),
+            p.layout.obs_dim,
+            p.layout.len,
+            state.layout.len
+        );
+        state.params = p.params;
+        if p.normalizer.is_some() {
+            normalizer = p.normalizer;
+        }
+    }
+    Ok(LearnerStart {
+        state,
+        normalizer,
+        rng,
+        iteration: 0,
+        env_steps: 0,
+    })
+}
+
+/// The learner of the run's newest usable checkpoint; the environments' generators are set
+/// from it, and only then is the run's `config.json` rewritten (with the new iteration count).
+fn resume_learner(
+    dir: &Path,
+    cfg: &TrainConfig,
+    venv: &mut VecEnv,
+    obs_dim: usize,
+    act_dim: usize,
+) -> anyhow::Result<LearnerStart> {
+    let (path, ck) = newest_checkpoint(&dir.join("checkpoints"), obs_dim, act_dim)?;
+    venv.set_rng_states(ck.env_rngs)
+        .with_context(|| format!("{}: environment states", path.display()))?;
+    write_json_atomic(&dir.join("config.json"), cfg)?;
+    Ok(LearnerStart {
+        state: ck.learner,
+        normalizer: ck.normalizer,
+        rng: ck.rng,
+        iteration: ck.iteration,
+        env_steps: ck.env_steps,
+    })
+}
