@@ -1,10 +1,11 @@
 //! One control step of the default (fast) simulator: free hand and holding.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dgrasp::sim::bench::{prepare, run_steps, BenchScenario};
+use dgrasp::rng::Xorshift;
+use dgrasp::sim::config::SimConfig;
 use dgrasp::sim::hand_model::HandModel;
-use dgrasp::sim::scenarios::Xorshift;
-use dgrasp::sim::world::{HandWorld, SimConfig};
+use dgrasp::sim::world::HandWorld;
+use dgrasp::testbed::throughput::{prepare, run_steps, BenchScenario};
 
 fn control_step(c: &mut Criterion) {
     let model = HandModel::builtin_mano();

@@ -4,11 +4,12 @@
 
 use dgrasp::eval::grasp_test::contact_ratio;
 use dgrasp::eval::interpenetration::{HandSolids, HandVolumeSource, Solid};
+use dgrasp::sim::config::{ContactSolverConfig, SimConfig};
 use dgrasp::sim::hand_geometry::HandGeometry;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::kinematics::Kinematics;
 use dgrasp::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
-use dgrasp::sim::world::{ContactSolverConfig, HandWorld, SimConfig};
+use dgrasp::sim::world::HandWorld;
 use dgrasp::testbed::scenes::{palm_up_base, reset_palm_hold};
 use std::path::Path;
 

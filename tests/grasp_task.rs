@@ -5,10 +5,11 @@ use dgrasp::data::labels::LabelSet;
 use dgrasp::data::mesh::{object_spec, MeshCollision};
 use dgrasp::env::features::{TaskState, FEATURE_DIM};
 use dgrasp::env::goal::GraspGoal;
+use dgrasp::sim::config::SimConfig;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::object::ObjectInertia;
 use dgrasp::sim::rotation::euler_xyz_to_quat;
-use dgrasp::sim::world::{HandState, HandWorld, ObjectState, SimConfig};
+use dgrasp::sim::world::{HandState, HandWorld, ObjectState};
 use nalgebra::{Isometry3, Translation3, Vector3};
 use std::path::Path;
 

@@ -4,9 +4,10 @@ mod common;
 
 use dgrasp::data::labels::LabelSet;
 use dgrasp::data::mesh::{mesh_shape, object_spec, MeshCollision, TriMesh};
+use dgrasp::sim::config::SimConfig;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::object::ObjectInertia;
-use dgrasp::sim::world::{HandState, HandWorld, ObjectState, SimConfig};
+use dgrasp::sim::world::{HandState, HandWorld, ObjectState};
 use nalgebra::Isometry3;
 
 const CUBE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\

@@ -1,6 +1,7 @@
 //! ψ in isolation: a hand holding a box on its upturned palm moves it to a commanded 6D target.
 
 use dgrasp::env::motion_synthesis::wrist_targets;
+use dgrasp::sim::config::*;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::rotation::quat_from_wxyz;
 use dgrasp::sim::world::*;

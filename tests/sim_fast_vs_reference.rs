@@ -2,6 +2,7 @@
 //! close, and the finger welds stay tight.
 
 use dgrasp::rng::Xorshift;
+use dgrasp::sim::config::*;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::world::*;
 use dgrasp::testbed::scenes::*;

@@ -3,6 +3,7 @@
 
 use dgrasp::rng::Xorshift;
 use dgrasp::sim::articulation::ArticulationKind;
+use dgrasp::sim::config::*;
 use dgrasp::sim::hand_model::HandModel;
 use dgrasp::sim::object::{ObjectGeometry, ObjectInertia, ObjectSpec};
 use dgrasp::sim::world::*;

@@ -2,8 +2,8 @@
 
 use crate::env::ACTION_DIM;
 use crate::sim::articulation::ArticulationKind;
+use crate::sim::config::SimConfig;
 use crate::sim::hand_model::HandModel;
-use crate::sim::world::SimConfig;
 use crate::testbed::throughput::{measure_median, BenchScenario};
 use anyhow::Context;
 use clap::Subcommand;

@@ -182,7 +182,7 @@ impl Default for GraspTaskConfig {
 impl GraspTaskConfig {
     /// Checks every setting against its meaningful range; the error names the key (`task.…`).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::sim::world::{check_count, check_range};
+        use crate::sim::config::{check_count, check_range};
         for (key, v) in [
             ("task.finger_action_std", self.finger_action_std),
             (
@@ -214,7 +214,7 @@ impl GraspTaskConfig {
         if let Some(min) = self.reward_clip_min {
             check_range("task.reward_clip_min", min, -1e6, 0.0, "")?;
         }
-        crate::sim::world::check_positive(
+        crate::sim::config::check_positive(
             "task.impulse_reference_dt",
             self.impulse_reference_dt,
             1.0,

@@ -10,8 +10,9 @@ use crate::env::grasp_env::GraspEnv;
 use crate::env::reward::RewardTerms;
 use crate::env::ACTION_DIM;
 use crate::rng::{Rng, Xorshift};
+use crate::sim::config::SimConfig;
 use crate::sim::hand_model::HandModel;
-use crate::sim::world::{HandWorld, SimConfig, SimError};
+use crate::sim::world::{HandWorld, SimError};
 use rayon::prelude::*;
 use std::path::Path;
 

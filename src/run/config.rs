@@ -7,7 +7,7 @@ use crate::env::config::GraspTaskConfig;
 use crate::eval::grasp_test::StabilityProtocol;
 use crate::rl::checkpoint::read_json;
 use crate::rl::ppo::PpoConfig;
-use crate::sim::world::SimConfig;
+use crate::sim::config::SimConfig;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -59,7 +59,7 @@ impl TrainConfig {
     /// Checks every setting (simulator, task, PPO, run) against its meaningful range, once,
     /// where a config is built or loaded; the error names the key and what was expected.
     pub fn validate(&self) -> anyhow::Result<()> {
-        use crate::sim::world::check_count;
+        use crate::sim::config::check_count;
         self.sim
             .validate()
             .and_then(|()| self.task.validate())

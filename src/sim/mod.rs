@@ -2,6 +2,7 @@
 //! PD control and contacts. Knows nothing about reinforcement learning.
 
 pub mod articulation;
+pub mod config;
 pub mod convert;
 pub mod hand_geometry;
 pub mod hand_model;

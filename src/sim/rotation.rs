@@ -69,6 +69,14 @@ pub fn wrap_angle(a: f64) -> f64 {
     r
 }
 
+/// E(e): Euler XYZ rates → angular velocity in the joint's parent frame, for
+/// R = Rx(a)·Ry(b)·Rz(c): ω = ȧ·x + ḃ·Rx(a)·y + ċ·Rx(a)·Ry(b)·z.
+pub fn euler_rate_map(e: [f64; 3]) -> Matrix3<f64> {
+    let rx = euler_xyz_to_matrix([e[0], 0.0, 0.0]);
+    let rxy = euler_xyz_to_matrix([e[0], e[1], 0.0]);
+    Matrix3::from_columns(&[Vector3::x(), rx * Vector3::y(), rxy * Vector3::z()])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

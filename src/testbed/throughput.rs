@@ -1,8 +1,9 @@
 //! Simulator throughput measurement shared by `dgrasp bench sim` and the criterion bench.
 
 use crate::rng::Xorshift;
+use crate::sim::config::{PdGains, SimConfig};
 use crate::sim::hand_model::HandModel;
-use crate::sim::world::{HandWorld, PdGains, SimConfig, SimError};
+use crate::sim::world::{HandWorld, SimError};
 use crate::testbed::scenes::{
     palm_hold_targets, random_finger_targets, reset_free, reset_palm_hold,
 };

@@ -1,0 +1,267 @@
+//! Simulation settings ([`SimConfig`]: articulation, step, solver, gains, materials, contact
+//! solver) and the range checks that validate them and the task's settings.
+
+use crate::sim::articulation::ArticulationKind;
+use crate::sim::object::ObjectInertia;
+use rapier3d::prelude::IntegrationParameters;
+
+/// PD gains: τ = kp (q_ref − q) − kd q̇, per coordinate group.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdGains {
+    /// Wrist translation stiffness (N/m).
+    pub kp_translation: f64,
+    /// Wrist translation damping (N·s/m).
+    pub kd_translation: f64,
+    /// Rotation stiffness, wrist and fingers (N·m/rad).
+    pub kp_rotation: f64,
+    /// Rotation damping, wrist and fingers (N·m·s/rad).
+    pub kd_rotation: f64,
+}
+
+impl PdGains {
+    /// The reference's training gains: kp 50 / kd 0.1 (translation), kp 50 / kd 0.2 (rotations).
+    pub const REFERENCE: PdGains = PdGains {
+        kp_translation: 50.0,
+        kd_translation: 0.1,
+        kp_rotation: 50.0,
+        kd_rotation: 0.2,
+    };
+}
+
+/// Simulation settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Which rapier articulation represents the hand.
+    pub articulation: ArticulationKind,
+    /// Physics step (s).
+    pub dt: f64,
+    /// Physics steps per control step.
+    pub substeps: usize,
+    /// rapier solver iterations per physics step.
+    pub solver_iterations: usize,
+    /// rapier internal PGS passes per solver iteration.
+    pub internal_pgs_iterations: usize,
+    /// PD gains at reset.
+    pub gains: PdGains,
+    /// Friction coefficient of every collider (reference: 0.8).
+    pub friction: f64,
+    /// Restitution of every collider (reference: 0).
+    pub restitution: f64,
+    /// Whether the description's joint `<dynamics damping>` is added to the PD damping.
+    pub passive_damping: bool,
+    /// Object inertia model.
+    pub object_inertia: ObjectInertia,
+    /// Gravity along −z (m/s²).
+    pub gravity: f64,
+    /// A contact point counts as touching when its signed distance is at most this (m).
+    pub touch_distance: f64,
+    /// Contact constraint settings of the solver. A config without them reads as rapier's
+    /// defaults, which every config written before they existed was run with.
+    #[serde(default)]
+    pub contact: ContactSolverConfig,
+}
+
+/// How rapier's contact constraints treat penetration (its defaults, in m and m/s, unless set).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ContactSolverConfig {
+    /// Penetration depth left uncorrected (m; rapier default 0.005).
+    pub allowed_penetration: f64,
+    /// Largest velocity with which penetration is pushed out (m/s; rapier default 3).
+    pub max_corrective_velocity: f64,
+    /// Natural frequency of the contact spring that resolves penetration between moving bodies
+    /// (Hz; rapier 30; contacts with the fixed table keep rapier's 60 Hz).
+    pub natural_frequency: f64,
+    /// Damping ratio of that spring (rapier default 10).
+    pub damping_ratio: f64,
+    /// Distance at which speculative contacts are generated (m; rapier default 0.02).
+    pub prediction_distance: f64,
+}
+
+impl Default for ContactSolverConfig {
+    fn default() -> Self {
+        let p = IntegrationParameters::default();
+        // rapier's f32 values as the decimals they are written as (0.005, not 0.00499999988…),
+        // so configs read cleanly; converting back to f32 gives rapier's value exactly.
+        let decimal = |x: f32| -> f64 { x.to_string().parse().expect("f32 display parses") };
+        Self {
+            allowed_penetration: decimal(p.normalized_allowed_linear_error),
+            max_corrective_velocity: decimal(p.normalized_max_corrective_velocity),
+            natural_frequency: decimal(p.contact_softness.natural_frequency),
+            damping_ratio: decimal(p.contact_softness.damping_ratio),
+            prediction_distance: decimal(p.normalized_prediction_distance),
+        }
+    }
+}
+
+impl ContactSolverConfig {
+    /// The fast articulation's default contact spring, calibrated on GT+PD against the paper's
+    /// baselines on all three label sources: natural frequency 40 Hz and damping ratio 5, the
+    /// rest rapier's. rapier's contact spring is mass-scaled (stiffness ≈ effective mass ×
+    /// (2π f)²): at its 30 Hz a 3 g fingertip yields ≈ 110 N/m, at 40 Hz ≈ 190 N/m, at 100 Hz
+    /// ≈ 1,200 N/m. Measured (`docs/RESULTS.md`, GT+PD calibration, 2026-12-15): at 40 Hz GT+PD
+    /// holds 0.351 / 0.416 (DexYCB MC train / test), 0.253 / 0.295 (GraspTTA), 0.711 / 0.700
+    /// (HO3D ContactOpt) against the paper's 0.31 / 0.35, 0.25 / 0.24, 0.67 / 0.60, in the
+    /// paper's order; at 100 Hz the MC labels hold 0.423 / 0.480, at 30 Hz 0.279.
+    pub fn calibrated() -> Self {
+        Self {
+            natural_frequency: 40.0,
+            damping_ratio: 5.0,
+            ..Self::default()
+        }
+    }
+}
+
+impl Default for SimConfig {
+    /// The fast articulation ([`SimConfig::fast`]).
+    fn default() -> Self {
+        Self::fast()
+    }
+}
+
+/// `Ok` when `v` lies in `[lo, hi]` (NaN never does), else the key, the range and the value.
+pub fn check_range(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), String> {
+    if v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(format!("{key}: expected {lo} to {hi} {unit}, got {v}"))
+    }
+}
+
+/// `Ok` when `v` is positive and at most `hi` (NaN never is), else the key, the range and the
+/// value.
+pub fn check_positive(key: &str, v: f64, hi: f64, unit: &str) -> Result<(), String> {
+    if v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(format!(
+            "{key}: expected a positive value up to {hi} {unit}, got {v}"
+        ))
+    }
+}
+
+/// `Ok` when the count `v` lies in `[lo, hi]`, else the key, the range and the value.
+pub fn check_count(key: &str, v: usize, lo: usize, hi: usize) -> Result<(), String> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(format!(
+            "{key}: expected a whole number from {lo} to {hi}, got {v}"
+        ))
+    }
+}
+
+impl SimConfig {
+    /// Duration of one control step: `dt × substeps` (s).
+    pub fn control_dt(&self) -> f64 {
+        self.dt * self.substeps as f64
+    }
+
+    /// Checks every setting against the range in which the simulation means something; the
+    /// error names the key (`sim.…`), what was expected and what was given. A zero or negative
+    /// step, for one, would freeze the physics and let every grasp "hold".
+    pub fn validate(&self) -> Result<(), String> {
+        check_positive("sim.dt", self.dt, 0.1, "s")?;
+        check_count("sim.substeps", self.substeps, 1, 1000)?;
+        check_count("sim.solver_iterations", self.solver_iterations, 1, 100)?;
+        check_count(
+            "sim.internal_pgs_iterations",
+            self.internal_pgs_iterations,
+            1,
+            1000,
+        )?;
+        let g = &self.gains;
+        check_range(
+            "sim.gains.kp_translation",
+            g.kp_translation,
+            0.0,
+            1e6,
+            "N/m",
+        )?;
+        check_range(
+            "sim.gains.kd_translation",
+            g.kd_translation,
+            0.0,
+            1e4,
+            "N·s/m",
+        )?;
+        check_range("sim.gains.kp_rotation", g.kp_rotation, 0.0, 1e6, "N·m/rad")?;
+        check_range(
+            "sim.gains.kd_rotation",
+            g.kd_rotation,
+            0.0,
+            1e4,
+            "N·m·s/rad",
+        )?;
+        check_range("sim.friction", self.friction, 0.0, 10.0, "")?;
+        check_range("sim.restitution", self.restitution, 0.0, 1.0, "")?;
+        check_range("sim.gravity", self.gravity, 0.0, 100.0, "m/s²")?;
+        check_range("sim.touch_distance", self.touch_distance, 0.0, 0.1, "m")?;
+        let c = &self.contact;
+        check_range(
+            "sim.contact.allowed_penetration",
+            c.allowed_penetration,
+            0.0,
+            0.1,
+            "m",
+        )?;
+        check_range(
+            "sim.contact.max_corrective_velocity",
+            c.max_corrective_velocity,
+            0.0,
+            100.0,
+            "m/s",
+        )?;
+        check_positive(
+            "sim.contact.natural_frequency",
+            c.natural_frequency,
+            1e5,
+            "Hz",
+        )?;
+        check_range("sim.contact.damping_ratio", c.damping_ratio, 0.0, 1e3, "")?;
+        check_range(
+            "sim.contact.prediction_distance",
+            c.prediction_distance,
+            0.0,
+            1.0,
+            "m",
+        )
+    }
+
+    /// The fast articulation: split wrist/finger multibodies with ball joints at the
+    /// reference's physics step, dt 2.22 ms × 13 substeps (the reference's 0.03 s control step
+    /// holds 13 whole steps, 28.9 ms), one solver iteration with 32 internal PGS passes (they
+    /// keep the finger welds tight without rebuilding mass matrices), and the calibrated
+    /// contact spring of [`ContactSolverConfig::calibrated`].
+    pub fn fast() -> Self {
+        Self {
+            articulation: ArticulationKind::Fast,
+            internal_pgs_iterations: 32,
+            contact: ContactSolverConfig::calibrated(),
+            ..Self::reference()
+        }
+    }
+
+    /// The reference's settings on the straightforward 52-link articulation: dt 0.00222 s × 13
+    /// substeps (control step ≈ 0.03 s). One rapier solver iteration: each iteration rebuilds
+    /// the multibody mass matrix (measured 3.4× slower at 4 iterations with the same holds).
+    pub fn reference() -> Self {
+        Self {
+            articulation: ArticulationKind::Reference,
+            dt: 0.00222,
+            substeps: 13,
+            solver_iterations: 1,
+            internal_pgs_iterations: 1,
+            gains: PdGains::REFERENCE,
+            friction: 0.8,
+            restitution: 0.0,
+            passive_damping: true,
+            object_inertia: ObjectInertia::Identity,
+            gravity: 9.81,
+            touch_distance: 1e-3,
+            contact: ContactSolverConfig::default(),
+        }
+    }
+}
