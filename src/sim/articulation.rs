@@ -152,31 +152,82 @@ enum BodyJoint {
     FingerBase,
 }
 
-/// Inserts the hand into the given sets with the base at `base_pose` (world frame). The fast
+/// The rapier sets a hand is inserted into.
+pub struct RapierSets<'a> {
+    /// Rigid bodies.
+    pub bodies: &'a mut RigidBodySet,
+    /// Colliders.
+    pub colliders: &'a mut ColliderSet,
+    /// Impulse joints (the fast articulation's finger-base welds).
+    pub impulse_joints: &'a mut ImpulseJointSet,
+    /// Multibody joints.
+    pub multibodies: &'a mut MultibodyJointSet,
+}
+
+/// Inserts the hand into `sets` with the base at `base_pose` (world frame). The fast
 /// articulation needs the description's first six coordinates to be the wrist and every later
 /// one to belong to an x-y-z revolute triple with coincident origins (the MANO layout); other
 /// descriptions get an error naming the joint.
-#[allow(clippy::too_many_arguments)]
 pub fn build_hand(
     model: &HandModel,
     kind: ArticulationKind,
     base_pose: &Isometry3<f64>,
     material: HandMaterial,
-    bodies: &mut RigidBodySet,
-    colliders: &mut ColliderSet,
-    impulse_joints: &mut ImpulseJointSet,
-    multibodies: &mut MultibodyJointSet,
+    sets: &mut RapierSets,
 ) -> Result<HandArticulation, String> {
+    let fast = kind == ArticulationKind::Fast;
+    let layout = group_links(model, fast)?;
+    let mut body_mass = body_masses(model, &layout);
+    let base_in_palm = if fast {
+        add_weld_ballast(model, &layout, &mut body_mass)?
+    } else {
+        Isometry3::identity()
+    };
+    let handles = insert_bodies(&layout, fast, base_pose, &body_mass, sets.bodies);
+    let (link_colliders, colliders) = insert_colliders(model, &layout, material, &handles, sets)?;
+    let joints = insert_joints(model, &layout, &base_in_palm, &handles, sets);
+    let located = locate_joints(model, &handles, &joints, &base_in_palm, sets);
+    let contact_colliders = model
+        .contact_links
+        .iter()
+        .map(|c| link_colliders[model.link_index(&c.link).expect("validated")].clone())
+        .collect();
+    Ok(HandArticulation {
+        kind,
+        base: handles[0],
+        bodies: handles,
+        placements: layout.placements,
+        dofs: located.dofs,
+        balls: located.balls,
+        multibodies: located.multibodies,
+        finger_bases: located.finger_bases,
+        palm: layout.palm,
+        contact_colliders,
+        colliders,
+        passive_damping: joints.passive_damping,
+    })
+}
+
+/// Step 1 of [`build_hand`]: the links grouped into bodies — fixed joints merge a child into
+/// its parent's body; in the fast articulation each x-y-z revolute triple after the wrist is one
+/// ball body (preceded, at the palm, by a welded finger base).
+struct BodyLayout {
+    /// Per model link: its body and frame in it.
+    placements: Vec<LinkPlacement>,
+    /// Per body: what joins it to its parent.
+    body_joint: Vec<BodyJoint>,
+    /// The palm body (the fingers attach to it).
+    palm: usize,
+}
+
+fn group_links(model: &HandModel, fast: bool) -> Result<BodyLayout, String> {
     let n_links = model.links.len();
     let root = model.root_link();
-    let fast = kind == ArticulationKind::Fast;
     let triples = if fast {
         ball_triples(model)?
     } else {
         Vec::new()
     };
-
-    // 1. Group links into bodies.
     let mut placements: Vec<Option<LinkPlacement>> = vec![None; n_links];
     placements[root] = Some(LinkPlacement::InBody(0, Isometry3::identity()));
     let mut body_joint = vec![BodyJoint::Root];
@@ -248,11 +299,20 @@ pub fn build_hand(
         .into_iter()
         .map(|l| l.expect("every link reached"))
         .collect();
-    let n_bodies = body_joint.len();
+    Ok(BodyLayout {
+        placements,
+        body_joint,
+        palm,
+    })
+}
 
-    // 2. Mass properties per body. Links inside a ball triple join the ball body at their
-    //    q = 0 frame (coincident origins: identity).
-    let mut body_mass: Vec<Vec<(Isometry3<f64>, Inertial)>> = vec![Vec::new(); n_bodies];
+/// Step 2 of [`build_hand`]: each body's mass properties, as (frame in the body, inertial)
+/// parts. Links inside a ball triple join the ball body at their q = 0 frame (coincident
+/// origins: identity).
+fn body_masses(model: &HandModel, layout: &BodyLayout) -> Vec<Vec<(Isometry3<f64>, Inertial)>> {
+    let placements = &layout.placements;
+    let mut body_mass: Vec<Vec<(Isometry3<f64>, Inertial)>> =
+        vec![Vec::new(); layout.body_joint.len()];
     for (li, link) in model.links.iter().enumerate() {
         if let Some(inertial) = &link.inertial {
             let (b, l_in_b) = match placements[li] {
@@ -262,60 +322,83 @@ pub fn build_hand(
             body_mass[b].push((l_in_b, *inertial));
         }
     }
-    let mut base_in_palm = Isometry3::identity();
-    if fast {
-        // The welds need heavy enough finger bases (design notes: 2 g bases let them open by
-        // millimetres). The reference's masses stay where they are (its 0.25 kg palm sits on
-        // the x slider, so it loads only the x translation); the palm body and the finger
-        // bases get a weightless ballast shaped like the palm (its inertial scaled to
-        // `WELD_BALLAST_KG`), half on the palm and half over the bases, all at the palm's centre
-        // of mass. It adds inertia, not weight.
-        let kin = Kinematics::new(model);
-        let poses0 = kin.link_poses(&Isometry3::identity(), &vec![0.0; kin.num_dofs()]);
-        let palm_link = (0..n_links)
-            .find(|&l| matches!(placements[l], LinkPlacement::InBody(b, _) if b == palm))
-            .expect("the palm body holds a link");
-        let LinkPlacement::InBody(_, palm_link_in_body) = placements[palm_link] else {
-            unreachable!()
-        };
-        let palm_frame0 = poses0[palm_link] * palm_link_in_body.inverse();
-        let mut template = Vec::new();
-        for (li, link) in model.links.iter().enumerate() {
-            if let (Some(inertial), LinkPlacement::InBody(b, _)) = (&link.inertial, placements[li])
-            {
-                if b >= 1 && b <= palm {
-                    template.push((palm_frame0.inverse() * poses0[li], *inertial));
-                }
-            }
-        }
-        let template_mass: f64 = template.iter().map(|(_, i)| i.mass).sum();
-        if template_mass <= 0.0 {
-            return Err("the fast articulation needs a palm mass in the wrist chain".into());
-        }
-        let n_bases = body_joint
-            .iter()
-            .filter(|j| matches!(j, BodyJoint::FingerBase))
-            .count()
-            .max(1);
-        let com = composite_com(&template);
-        base_in_palm = Isometry3::translation(com.x, com.y, com.z);
-        let ballast = WELD_BALLAST_KG / template_mass;
-        body_mass[palm].extend(scaled(&template, ballast * PALM_MASS_SHARE));
-        let base_share = ballast * (1.0 - PALM_MASS_SHARE) / n_bases as f64;
-        for (b, j) in body_joint.iter().enumerate() {
-            if matches!(j, BodyJoint::FingerBase) {
-                let in_base: Vec<_> = template
-                    .iter()
-                    .map(|(l, i)| (base_in_palm.inverse() * l, *i))
-                    .collect();
-                body_mass[b] = scaled(&in_base, base_share);
+    body_mass
+}
+
+/// Step 2 of [`build_hand`], fast articulation: adds the weightless weld ballast to the palm
+/// and finger-base bodies and returns the finger bases' frame in the palm (at the ballast's
+/// centre of mass).
+fn add_weld_ballast(
+    model: &HandModel,
+    layout: &BodyLayout,
+    body_mass: &mut [Vec<(Isometry3<f64>, Inertial)>],
+) -> Result<Isometry3<f64>, String> {
+    let BodyLayout {
+        placements,
+        body_joint,
+        palm,
+    } = layout;
+    let (palm, n_links) = (*palm, model.links.len());
+    // The welds need heavy enough finger bases (design notes: 2 g bases let them open by
+    // millimetres). The reference's masses stay where they are (its 0.25 kg palm sits on
+    // the x slider, so it loads only the x translation); the palm body and the finger
+    // bases get a weightless ballast shaped like the palm (its inertial scaled to
+    // `WELD_BALLAST_KG`), half on the palm and half over the bases, all at the palm's centre
+    // of mass. It adds inertia, not weight.
+    let kin = Kinematics::new(model);
+    let poses0 = kin.link_poses(&Isometry3::identity(), &vec![0.0; kin.num_dofs()]);
+    let palm_link = (0..n_links)
+        .find(|&l| matches!(placements[l], LinkPlacement::InBody(b, _) if b == palm))
+        .expect("the palm body holds a link");
+    let LinkPlacement::InBody(_, palm_link_in_body) = placements[palm_link] else {
+        unreachable!()
+    };
+    let palm_frame0 = poses0[palm_link] * palm_link_in_body.inverse();
+    let mut template = Vec::new();
+    for (li, link) in model.links.iter().enumerate() {
+        if let (Some(inertial), LinkPlacement::InBody(b, _)) = (&link.inertial, placements[li]) {
+            if b >= 1 && b <= palm {
+                template.push((palm_frame0.inverse() * poses0[li], *inertial));
             }
         }
     }
+    let template_mass: f64 = template.iter().map(|(_, i)| i.mass).sum();
+    if template_mass <= 0.0 {
+        return Err("the fast articulation needs a palm mass in the wrist chain".into());
+    }
+    let n_bases = body_joint
+        .iter()
+        .filter(|j| matches!(j, BodyJoint::FingerBase))
+        .count()
+        .max(1);
+    let com = composite_com(&template);
+    let base_in_palm = Isometry3::translation(com.x, com.y, com.z);
+    let ballast = WELD_BALLAST_KG / template_mass;
+    body_mass[palm].extend(scaled(&template, ballast * PALM_MASS_SHARE));
+    let base_share = ballast * (1.0 - PALM_MASS_SHARE) / n_bases as f64;
+    for (b, j) in body_joint.iter().enumerate() {
+        if matches!(j, BodyJoint::FingerBase) {
+            let in_base: Vec<_> = template
+                .iter()
+                .map(|(l, i)| (base_in_palm.inverse() * l, *i))
+                .collect();
+            body_mass[b] = scaled(&in_base, base_share);
+        }
+    }
+    Ok(base_in_palm)
+}
 
-    // 3. Bodies at the base pose (forward kinematics moves them later).
-    let mut handles = Vec::with_capacity(n_bodies);
-    for (b, joint) in body_joint.iter().enumerate() {
+/// Step 3 of [`build_hand`]: the bodies at the base pose (forward kinematics moves them
+/// later); the base is fixed, the rest dynamic and never asleep.
+fn insert_bodies(
+    layout: &BodyLayout,
+    fast: bool,
+    base_pose: &Isometry3<f64>,
+    body_mass: &[Vec<(Isometry3<f64>, Inertial)>],
+    bodies: &mut RigidBodySet,
+) -> Vec<RigidBodyHandle> {
+    let mut handles = Vec::with_capacity(layout.body_joint.len());
+    for (b, joint) in layout.body_joint.iter().enumerate() {
         let builder = if matches!(joint, BodyJoint::Root) {
             RigidBodyBuilder::fixed()
         } else {
@@ -323,7 +406,7 @@ pub fn build_hand(
             RigidBodyBuilder::dynamic().can_sleep(false)
         };
         // The ballast of the fast articulation is weightless (see above).
-        let weightless = fast && (b == palm || matches!(joint, BodyJoint::FingerBase));
+        let weightless = fast && (b == layout.palm || matches!(joint, BodyJoint::FingerBase));
         let rb = builder
             .gravity_scale(if weightless { 0.0 } else { 1.0 })
             .pose(pose_from_iso(base_pose))
@@ -331,17 +414,27 @@ pub fn build_hand(
             .build();
         handles.push(bodies.insert(rb));
     }
+    handles
+}
 
-    // 4. Colliders.
+/// Step 4 of [`build_hand`]: the links' collision shapes on their bodies, colliding with the
+/// table, the ground and the object only; per link its colliders, and all of them.
+fn insert_colliders(
+    model: &HandModel,
+    layout: &BodyLayout,
+    material: HandMaterial,
+    handles: &[RigidBodyHandle],
+    sets: &mut RapierSets,
+) -> Result<(Vec<Vec<ColliderHandle>>, Vec<ColliderHandle>), String> {
     let groups = InteractionGroups::new(
         GROUP_HAND,
         GROUP_STATIC | GROUP_OBJECT,
         InteractionTestMode::And,
     );
-    let mut link_colliders: Vec<Vec<ColliderHandle>> = vec![Vec::new(); n_links];
+    let mut link_colliders: Vec<Vec<ColliderHandle>> = vec![Vec::new(); model.links.len()];
     let mut all_colliders = Vec::new();
     for (li, link) in model.links.iter().enumerate() {
-        let (b, l_in_b) = match placements[li] {
+        let (b, l_in_b) = match layout.placements[li] {
             LinkPlacement::InBody(b, l) => (b, l),
             LinkPlacement::BallPartial { .. } if link.collisions.is_empty() => continue,
             LinkPlacement::BallPartial { .. } => {
@@ -365,33 +458,58 @@ pub fn build_hand(
                 .restitution(material.restitution)
                 .collision_groups(groups)
                 .build();
-            let h = colliders.insert_with_parent(collider, handles[b], bodies);
+            let h = sets
+                .colliders
+                .insert_with_parent(collider, handles[b], sets.bodies);
             link_colliders[li].push(h);
             all_colliders.push(h);
         }
     }
+    Ok((link_colliders, all_colliders))
+}
 
-    // 5. Joints, in model order (parents first). Slots are resolved to multibody links after.
-    let mut slot_body: Vec<(usize, usize, bool, Option<usize>)> = Vec::new(); // (body, axis, prismatic, ball)
+/// The joints of [`build_hand`] before they are resolved to multibody links.
+struct JointSlots {
+    /// Per model coordinate, in model order: (body, axis, prismatic, ball index).
+    slot_body: Vec<(usize, usize, bool, Option<usize>)>,
+    /// Per model coordinate: the description's passive damping.
+    passive_damping: Vec<f64>,
+    /// Per ball joint: its body and revolute triple.
+    balls_body: Vec<(usize, [usize; 3])>,
+    /// The finger-base bodies.
+    bases_body: Vec<usize>,
+}
+
+/// Step 5 of [`build_hand`]: the joints, in model order (parents first) — welds for the finger
+/// bases, one generic multibody joint per unit coordinate, one spherical joint per ball.
+fn insert_joints(
+    model: &HandModel,
+    layout: &BodyLayout,
+    base_in_palm: &Isometry3<f64>,
+    handles: &[RigidBodyHandle],
+    sets: &mut RapierSets,
+) -> JointSlots {
+    let mut slot_body: Vec<(usize, usize, bool, Option<usize>)> = Vec::new();
     let mut passive_damping = Vec::new();
     let mut balls_body = Vec::new();
     let mut bases_body = Vec::new();
-    for (b, joint) in body_joint.iter().enumerate() {
+    for (b, joint) in layout.body_joint.iter().enumerate() {
         match *joint {
             BodyJoint::Root => {}
             BodyJoint::FingerBase => {
                 let weld = FixedJointBuilder::new()
-                    .local_frame1(pose_from_iso(&base_in_palm))
+                    .local_frame1(pose_from_iso(base_in_palm))
                     .local_frame2(Pose::IDENTITY)
                     .contacts_enabled(false)
                     .build();
-                impulse_joints.insert(handles[palm], handles[b], weld, true);
+                sets.impulse_joints
+                    .insert(handles[layout.palm], handles[b], weld, true);
                 bases_body.push(b);
             }
             BodyJoint::Unit(ji) => {
                 let j = &model.joints[ji];
                 let parent_link = model.link_index(&j.parent).expect("validated");
-                let LinkPlacement::InBody(pb, p_in_b) = placements[parent_link] else {
+                let LinkPlacement::InBody(pb, p_in_b) = layout.placements[parent_link] else {
                     unreachable!("checked while grouping")
                 };
                 let origin = isometry_from_xyz_rpy(j.origin.xyz, j.origin.rpy);
@@ -411,7 +529,7 @@ pub fn build_hand(
                     .limits(axis_enum, [j.limits[0] as f32, j.limits[1] as f32])
                     .contacts_enabled(false)
                     .build();
-                multibodies
+                sets.multibodies
                     .insert(handles[pb], handles[b], generic, true)
                     .expect("tree joints never close a loop");
                 slot_body.push((b, axis_index, j.kind == JointKind::Prismatic, None));
@@ -420,11 +538,11 @@ pub fn build_hand(
             BodyJoint::Ball(t) => {
                 let j = &model.joints[t[0]];
                 let parent_link = model.link_index(&j.parent).expect("validated");
-                let LinkPlacement::InBody(pb, p_in_b) = placements[parent_link] else {
+                let LinkPlacement::InBody(pb, p_in_b) = layout.placements[parent_link] else {
                     unreachable!("checked while grouping")
                 };
                 // A finger's first ball hangs from its base (the body just before it).
-                let (parent_body, frame1) = if pb == palm {
+                let (parent_body, frame1) = if pb == layout.palm {
                     (b - 1, base_in_palm.inverse() * p_in_b)
                 } else {
                     (pb, p_in_b)
@@ -435,7 +553,7 @@ pub fn build_hand(
                     .local_frame2(Pose::IDENTITY)
                     .contacts_enabled(false)
                     .build();
-                multibodies
+                sets.multibodies
                     .insert(handles[parent_body], handles[b], ball, true)
                     .expect("tree joints never close a loop");
                 let index = balls_body.len();
@@ -447,24 +565,51 @@ pub fn build_hand(
             }
         }
     }
+    JointSlots {
+        slot_body,
+        passive_damping,
+        balls_body,
+        bases_body,
+    }
+}
 
+/// Step 6 of [`build_hand`], with every joint in place: the hand's multibodies (forward
+/// kinematics run once, rapier's default damping cleared, self-contacts off) and each model
+/// coordinate, ball and finger base located in them.
+struct Located {
+    multibodies: Vec<MultibodyIndex>,
+    dofs: Vec<DofSlot>,
+    balls: Vec<BallJoint>,
+    finger_bases: Vec<FingerBase>,
+}
+
+fn locate_joints(
+    model: &HandModel,
+    handles: &[RigidBodyHandle],
+    joints: &JointSlots,
+    base_in_palm: &Isometry3<f64>,
+    sets: &mut RapierSets,
+) -> Located {
     // Resolve multibody links and velocity indices now that every joint exists. A fixed root
     // reports 6 DoF until the first forward kinematics: run it before reading indices.
     let mut mb_list: Vec<MultibodyIndex> = Vec::new();
-    for &h in std::iter::once(&handles[0]).chain(bases_body.iter().map(|&b| &handles[b])) {
-        let idx = multibodies
+    for &h in std::iter::once(&handles[0]).chain(joints.bases_body.iter().map(|&b| &handles[b])) {
+        let idx = sets
+            .multibodies
             .rigid_body_link(h)
             .expect("root is in a multibody")
             .multibody;
-        let mb = multibodies
+        let mb = sets
+            .multibodies
             .get_multibody_mut(idx)
             .expect("multibody exists");
-        mb.forward_kinematics(bodies, true);
+        mb.forward_kinematics(sets.bodies, true);
         // rapier gives every angular DoF a default damping of 0.1: the PD sets its own.
         mb.damping_mut().fill(0.0);
         mb.set_self_contacts_enabled(false);
         mb_list.push(idx);
     }
+    let multibodies = &*sets.multibodies;
     let locate = |h: RigidBodyHandle| {
         let l = multibodies
             .rigid_body_link(h)
@@ -478,7 +623,8 @@ pub fn build_hand(
             mb.link(l.id).expect("link exists").assembly_id(),
         )
     };
-    let dofs = slot_body
+    let dofs = joints
+        .slot_body
         .iter()
         .map(|&(b, axis, prismatic, ball)| {
             let (multibody, link, assembly) = locate(handles[b]);
@@ -496,7 +642,8 @@ pub fn build_hand(
     for (k, &j) in model.dof_joints().iter().enumerate() {
         dof_of_joint.insert(j, k);
     }
-    let balls = balls_body
+    let balls = joints
+        .balls_body
         .iter()
         .map(|&(b, t)| {
             let (multibody, link, velocity_index) = locate(handles[b]);
@@ -508,35 +655,21 @@ pub fn build_hand(
             }
         })
         .collect();
-    let finger_bases = bases_body
+    let finger_bases = joints
+        .bases_body
         .iter()
         .map(|&b| FingerBase {
             body: handles[b],
             multibody: locate(handles[b]).0,
-            in_palm: base_in_palm,
+            in_palm: *base_in_palm,
         })
         .collect();
-
-    let contact_colliders = model
-        .contact_links
-        .iter()
-        .map(|c| link_colliders[model.link_index(&c.link).expect("validated")].clone())
-        .collect();
-
-    Ok(HandArticulation {
-        kind,
-        base: handles[0],
-        bodies: handles,
-        placements,
+    Located {
+        multibodies: mb_list,
         dofs,
         balls,
-        multibodies: mb_list,
         finger_bases,
-        palm,
-        contact_colliders,
-        colliders: all_colliders,
-        passive_damping,
-    })
+    }
 }
 
 /// The x-y-z revolute triples after the wrist: joint indices `[x, y, z]`, each a single chain

@@ -6,8 +6,8 @@
 //! wrist pose (as in the reference). Object poses are world-frame position + unit quaternion.
 
 use crate::sim::articulation::{
-    build_hand, HandArticulation, HandMaterial, LinkPlacement, GROUP_HAND, GROUP_OBJECT,
-    GROUP_STATIC,
+    build_hand, HandArticulation, HandMaterial, LinkPlacement, RapierSets, GROUP_HAND,
+    GROUP_OBJECT, GROUP_STATIC,
 };
 use crate::sim::convert::{glam_from_vec, pose_from_iso};
 use crate::sim::hand_model::HandModel;
@@ -181,10 +181,12 @@ impl HandWorld {
             config.articulation,
             &Isometry3::identity(),
             material,
-            &mut st.bodies,
-            &mut st.colliders,
-            &mut st.impulse_joints,
-            &mut st.multibody_joints,
+            &mut RapierSets {
+                bodies: &mut st.bodies,
+                colliders: &mut st.colliders,
+                impulse_joints: &mut st.impulse_joints,
+                multibodies: &mut st.multibody_joints,
+            },
         )
         .map_err(SimError::UnsupportedModel)?;
 
