@@ -7,6 +7,7 @@
 //! `successful_labels`; `per_label`).
 
 use crate::cli::progress::Progress;
+use crate::data::episode::EpisodeRecord;
 use crate::data::labels::GraspLabel;
 use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
@@ -19,7 +20,7 @@ use crate::eval::motion::{motion_episodes, MotionResult, MotionTotals};
 use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
-use crate::run::labels::{load_labels_indexed, DEMO_LABELS};
+use crate::run::labels::{load_label_selection, DEMO_LABELS};
 use crate::run::policy::{load_motion_policy, load_policy};
 use crate::sim::config::SimConfig;
 use crate::sim::hand_geometry::HandGeometry;
@@ -173,20 +174,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         .labels
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
-    let (mut file_index, mut labels) = load_labels_indexed(&labels_path, a.object)?;
-    if let Some(want) = a.label {
-        let k = file_index.iter().position(|&i| i == want).ok_or_else(|| {
-            anyhow::anyhow!(
-                "{}: no label {want}{} (the file has labels 0..{})",
-                labels_path.display(),
-                a.object
-                    .map_or(String::new(), |o| format!(" of object {o}")),
-                file_index.last().map_or(0, |l| l + 1)
-            )
-        })?;
-        file_index = vec![file_index[k]];
-        labels = vec![labels.swap_remove(k)];
-    }
+    let (file_index, mut labels) = load_label_selection(&labels_path, a.object, a.label)?;
     let data = a.data.clone().or_else(crate::data::default_data_dir);
     let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();
@@ -217,23 +205,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         "--penetration-resolution-mm: expected 0.25 to 20 millimetres, got {}",
         a.penetration_resolution_mm
     );
-    let hand_solids = match &a.hand_meshes {
-        Some(urdf) => {
-            let m = crate::sim::urdf::load_urdf(urdf, &crate::sim::urdf::HandAnnotations::mano())?;
-            anyhow::ensure!(
-                m.links.len() == model.links.len()
-                    && m.links
-                        .iter()
-                        .zip(&model.links)
-                        .all(|(x, y)| x.name == y.name),
-                "{}: its links differ from the built-in hand's; expected the MANO mean hand",
-                urdf.display()
-            );
-            let dir = urdf.parent().unwrap_or(Path::new("."));
-            HandSolids::from_model(&m, HandVolumeSource::Visual, dir, h)?
-        }
-        None => HandSolids::from_model(&model, HandVolumeSource::Collision, Path::new("."), h)?,
-    };
+    let hand_solids = hand_solids(a.hand_meshes.as_deref(), &model, h)?;
     let probe = InterpenetrationProbe::new(
         hand_solids,
         labels.iter().map(|l| &l.object),
@@ -294,21 +266,55 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(dir) = &a.record {
-        create_dir(dir)?;
-        for r in &records {
-            r.write(&dir.join(format!("episode_{:04}.npz", r.label)))?;
-            r.to_graspxl().write_npz(
-                &dir.join(format!("episode_{:04}.graspxl.npz", r.label)),
-                &[],
-            )?;
-        }
-        eprintln!("recorded {} episodes in {}", records.len(), dir.display());
+        write_records(dir, &records)?;
     }
     let report = report(&results, &labels_path, protocol, &cfg.sim);
     print_table(&report);
     if let Some(path) = &a.json {
         write_report(path, &report)?;
     }
+    Ok(())
+}
+
+/// The hand's solids for the interpenetration measures: the visual meshes of the MANO URDF
+/// `hand_meshes` (checked to be the built-in hand's links), else the collision capsules; voxel
+/// size `h` (m).
+fn hand_solids(
+    hand_meshes: Option<&Path>,
+    model: &HandModel,
+    h: f64,
+) -> anyhow::Result<HandSolids> {
+    Ok(match hand_meshes {
+        Some(urdf) => {
+            let m = crate::sim::urdf::load_urdf(urdf, &crate::sim::urdf::HandAnnotations::mano())?;
+            anyhow::ensure!(
+                m.links.len() == model.links.len()
+                    && m.links
+                        .iter()
+                        .zip(&model.links)
+                        .all(|(x, y)| x.name == y.name),
+                "{}: its links differ from the built-in hand's; expected the MANO mean hand",
+                urdf.display()
+            );
+            let dir = urdf.parent().unwrap_or(Path::new("."));
+            HandSolids::from_model(&m, HandVolumeSource::Visual, dir, h)?
+        }
+        None => HandSolids::from_model(model, HandVolumeSource::Collision, Path::new("."), h)?,
+    })
+}
+
+/// Writes each recorded episode into `dir` as `episode_NNNN.npz` and in GraspXL's layout as
+/// `episode_NNNN.graspxl.npz`.
+fn write_records(dir: &Path, records: &[EpisodeRecord]) -> anyhow::Result<()> {
+    create_dir(dir)?;
+    for r in records {
+        r.write(&dir.join(format!("episode_{:04}.npz", r.label)))?;
+        r.to_graspxl().write_npz(
+            &dir.join(format!("episode_{:04}.graspxl.npz", r.label)),
+            &[],
+        )?;
+    }
+    eprintln!("recorded {} episodes in {}", records.len(), dir.display());
     Ok(())
 }
 

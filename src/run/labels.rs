@@ -33,3 +33,26 @@ pub fn load_labels_indexed(
     );
     Ok((index, labels))
 }
+
+/// As [`load_labels_indexed`], narrowed to the one label with index `label` in the file when
+/// given (an error names the file's label range when there is none).
+pub fn load_label_selection(
+    path: &Path,
+    object: Option<u32>,
+    label: Option<usize>,
+) -> anyhow::Result<(Vec<usize>, Vec<GraspLabel>)> {
+    let (mut file_index, mut labels) = load_labels_indexed(path, object)?;
+    if let Some(want) = label {
+        let k = file_index.iter().position(|&i| i == want).ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: no label {want}{} (the file has labels 0..{})",
+                path.display(),
+                object.map_or(String::new(), |o| format!(" of object {o}")),
+                file_index.last().map_or(0, |l| l + 1)
+            )
+        })?;
+        file_index = vec![file_index[k]];
+        labels = vec![labels.swap_remove(k)];
+    }
+    Ok((file_index, labels))
+}

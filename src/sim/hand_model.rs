@@ -6,6 +6,7 @@
 //! [`urdf`](super::urdf) builds the same structure from a URDF file.
 
 use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
 use std::path::Path;
 
 /// Generalised coordinates of the reference's MANO hand: the wrist's 3 translations and 3
@@ -238,7 +239,34 @@ impl HandModel {
     /// root, no link with two parents, joints listed parent-before-child, unit axes, ordered
     /// limits, finite numbers, keypoints and contact links naming existing links.
     pub fn validate(&self, file: &str) -> Result<(), HandModelError> {
-        use std::collections::HashSet;
+        let names = self.validate_links(file)?;
+        self.validate_tree(file, &names)?;
+        for j in &self.joints {
+            check_joint_numbers(file, j)?;
+        }
+        for k in &self.keypoints {
+            if !names.contains(k.link.as_str()) {
+                return Err(HandModelError::new(
+                    file,
+                    format!("keypoint '{}'", k.name),
+                    format!("link '{}' does not exist", k.link),
+                ));
+            }
+        }
+        for c in &self.contact_links {
+            if !names.contains(c.link.as_str()) {
+                return Err(HandModelError::new(
+                    file,
+                    format!("contact link '{}'", c.name),
+                    format!("link '{}' does not exist", c.link),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Unique link names, finite non-negative masses and valid shapes; the set of link names.
+    fn validate_links(&self, file: &str) -> Result<HashSet<&str>, HandModelError> {
         let mut names = HashSet::new();
         for l in &self.links {
             if !names.insert(l.name.as_str()) {
@@ -261,6 +289,12 @@ impl HandModel {
                 check_shape(file, &l.name, &c.shape)?;
             }
         }
+        Ok(names)
+    }
+
+    /// Exactly one root, every joint's links existing, no link with two parents, joints listed
+    /// parent before child, unique joint names.
+    fn validate_tree(&self, file: &str, names: &HashSet<&str>) -> Result<(), HandModelError> {
         let mut children = HashSet::new();
         let mut seen_links: HashSet<&str> = HashSet::new();
         let mut joint_names = HashSet::new();
@@ -315,59 +349,48 @@ impl HandModel {
                 ));
             }
             seen_links.insert(j.child.as_str());
-            let finite = j
-                .origin
-                .xyz
-                .iter()
-                .chain(&j.origin.rpy)
-                .chain(&j.axis)
-                .chain(&j.limits)
-                .all(|v| v.is_finite());
-            if !finite {
-                return Err(HandModelError::new(
-                    file,
-                    el,
-                    "non-finite number in origin, axis or limits",
-                ));
-            }
-            if j.kind != JointKind::Fixed {
-                let n = (j.axis[0].powi(2) + j.axis[1].powi(2) + j.axis[2].powi(2)).sqrt();
-                if (n - 1.0).abs() > 1e-6 {
-                    return Err(HandModelError::new(
-                        file,
-                        format!("{el} axis"),
-                        format!("expected a unit axis, got {:?}", j.axis),
-                    ));
-                }
-                if j.limits[0] > j.limits[1] {
-                    return Err(HandModelError::new(
-                        file,
-                        format!("{el} limits"),
-                        format!("lower {} > upper {}", j.limits[0], j.limits[1]),
-                    ));
-                }
-            }
-        }
-        for k in &self.keypoints {
-            if !names.contains(k.link.as_str()) {
-                return Err(HandModelError::new(
-                    file,
-                    format!("keypoint '{}'", k.name),
-                    format!("link '{}' does not exist", k.link),
-                ));
-            }
-        }
-        for c in &self.contact_links {
-            if !names.contains(c.link.as_str()) {
-                return Err(HandModelError::new(
-                    file,
-                    format!("contact link '{}'", c.name),
-                    format!("link '{}' does not exist", c.link),
-                ));
-            }
         }
         Ok(())
     }
+}
+
+/// A joint's origin, axis and limits: finite numbers, a unit axis and ordered limits (for
+/// moving joints).
+fn check_joint_numbers(file: &str, j: &Joint) -> Result<(), HandModelError> {
+    let el = format!("joint '{}'", j.name);
+    let finite = j
+        .origin
+        .xyz
+        .iter()
+        .chain(&j.origin.rpy)
+        .chain(&j.axis)
+        .chain(&j.limits)
+        .all(|v| v.is_finite());
+    if !finite {
+        return Err(HandModelError::new(
+            file,
+            el,
+            "non-finite number in origin, axis or limits",
+        ));
+    }
+    if j.kind != JointKind::Fixed {
+        let n = (j.axis[0].powi(2) + j.axis[1].powi(2) + j.axis[2].powi(2)).sqrt();
+        if (n - 1.0).abs() > 1e-6 {
+            return Err(HandModelError::new(
+                file,
+                format!("{el} axis"),
+                format!("expected a unit axis, got {:?}", j.axis),
+            ));
+        }
+        if j.limits[0] > j.limits[1] {
+            return Err(HandModelError::new(
+                file,
+                format!("{el} limits"),
+                format!("lower {} > upper {}", j.limits[0], j.limits[1]),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn check_shape(file: &str, link: &str, shape: &Shape) -> Result<(), HandModelError> {
