@@ -2,7 +2,7 @@
 //! contact set, interpenetration of a hand link pushed a known depth into a box, and GT+IK
 //! closing a known gap.
 
-use dgrasp::eval::grasp_test::contact_ratio;
+use dgrasp::env::goal::contact_ratio;
 use dgrasp::eval::interpenetration::{HandSolids, HandVolumeSource, Solid};
 use dgrasp::sim::config::{ContactSolverConfig, SimConfig};
 use dgrasp::sim::hand_geometry::HandGeometry;

@@ -168,8 +168,13 @@ fn learned_motion_controllers_see_the_target_and_get_the_motion_reward() {
         psi.observation_dim() + TARGET_FEATURE_DIM
     );
     assert_eq!(psi.motion_observation_dim(), flat.observation_dim());
-    flat.reset(false).unwrap();
-    psi.reset(false).unwrap();
+    // One grasp step, then the environments enter the motion phase themselves.
+    let episode = dgrasp::env::grasp_env::Episode::Motion {
+        grasp_steps: 1,
+        freeze_fingers: false,
+    };
+    flat.reset(episode, false).unwrap();
+    psi.reset(episode, false).unwrap();
     let e = &flat.envs()[0];
     let object = e.object_pose();
     let target = Isometry3::from_parts(
@@ -198,8 +203,8 @@ fn learned_motion_controllers_see_the_target_and_get_the_motion_reward() {
     // Grasp phase: no motion reward.
     let out = flat.step(&zero).unwrap();
     assert_eq!(out.motion_rewards, vec![0.0]);
+    psi.step(&zero).unwrap();
     for v in [&mut flat, &mut psi] {
-        v.enter_motion_mode(&[target], false).unwrap();
         v.step(&zero).unwrap();
     }
     let q_flat = flat.envs()[0].state().q.clone();

@@ -80,7 +80,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = MOTION_STEPS)]
     motion_steps: usize,
     /// Motion: freeze the fingers by PD at their pose at the end of the grasp phase ("static
-    /// grasp" row of table 3) instead of letting the policy act.
+    /// grasp" row of table 3) instead of letting the policy act. A policy trained with
+    /// `task.motion.freeze_fingers` is evaluated so without it.
     #[arg(long)]
     static_grasp: bool,
     /// Measure interpenetration with the visual meshes of this URDF (e.g.
@@ -393,6 +394,7 @@ fn run_motion(
     threads: usize,
 ) -> anyhow::Result<()> {
     let (targets_path, targets) = motion_targets(&a.targets, data)?;
+    let static_grasp = a.static_grasp || cfg.task.motion.freeze_fingers;
     let per = a.targets_per_label.max(1);
     // Episodes: (position in `labels`, target index).
     let n_targets = targets.len();
@@ -406,7 +408,7 @@ fn run_motion(
         episodes.len(),
         cfg.task.grasp_steps + 1,
         a.motion_steps,
-        if a.static_grasp { ", static grasp" } else { "" }
+        if static_grasp { ", static grasp" } else { "" }
     );
     let model = HandModel::builtin_mano();
     let controller = Controller::Policy(policy);
@@ -440,7 +442,7 @@ fn run_motion(
             // runner_motion.py:319 switches to ψ when `step > pre_grasp_steps`.
             cfg.task.grasp_steps + 1,
             a.motion_steps,
-            a.static_grasp,
+            static_grasp,
             |i| file_index[chunk[i].0],
             |i| chunk[i].1,
             a.record.is_some(),
@@ -469,7 +471,7 @@ fn run_motion(
         "targets": targets_path.display().to_string(),
         "grasp_steps": cfg.task.grasp_steps + 1,
         "motion_steps": a.motion_steps,
-        "static_grasp": a.static_grasp,
+        "static_grasp": static_grasp,
         "controller": cfg.task.motion.controller,
         "total": MotionTotals::of(&results),
         "per_object": by_object.iter().map(|(k, v)| (k.to_string(), MotionTotals::of(v))).collect::<BTreeMap<_, _>>(),

@@ -49,3 +49,34 @@ impl GraspGoal {
         }
     }
 }
+
+/// Contact ratio: achieved target contacts / target contacts (0 when the label has none).
+/// `target` and `touching` are per contact link.
+pub fn contact_ratio(target: &[bool], touching: &[bool]) -> f64 {
+    let n = target.iter().filter(|&&t| t).count();
+    if n == 0 {
+        return 0.0;
+    }
+    let hit = target
+        .iter()
+        .zip(touching)
+        .filter(|(t, c)| **t && **c)
+        .count();
+    hit as f64 / n as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn contact_ratio_counts_only_target_links() {
+        let target = [true, true, false, true];
+        assert_eq!(
+            contact_ratio(&target, &[true, false, true, false]),
+            1.0 / 3.0
+        );
+        assert_eq!(contact_ratio(&target, &[true, true, true, true]), 1.0);
+        assert_eq!(contact_ratio(&[false; 4], &[true; 4]), 0.0);
+    }
+}

@@ -1,14 +1,16 @@
 //! One D-Grasp episode on one label: reset with noise, residual actions with wrist guidance,
-//! features and reward — the reference's `reset_state`, `step` and `updateObservation` — plus the
-//! evaluation's test mode (table lowered, wrist frozen and stiffened).
+//! features and reward — the reference's `reset_state`, `step` and `updateObservation`. The
+//! episode's kind, chosen at reset ([`Episode`]), decides its phases, and the environment switches
+//! them itself: after the grasp phase, test mode (table lowered, wrist frozen and stiffened) for
+//! the stability test, or the motion phase toward the object's target pose.
 
 use crate::data::labels::GraspLabel;
 use crate::env::config::{
     GraspTaskConfig, MotionController, MOTION_REWARD_ORIENTATION, MOTION_REWARD_POSITION,
 };
 use crate::env::features::{TaskState, FEATURE_DIM, RAW_STATE_DIM};
-use crate::env::goal::GraspGoal;
-use crate::env::motion_synthesis::{remaining_displacement, wrist_targets};
+use crate::env::goal::{contact_ratio, GraspGoal};
+use crate::env::motion_synthesis::{pose_error, remaining_displacement, wrist_targets};
 use crate::env::reward::{keypoint_weights, RewardTerms};
 use crate::env::wrist_guidance::guided_translation_bias;
 use crate::env::ACTION_DIM;
@@ -33,6 +35,29 @@ pub enum Phase {
     /// Motion synthesis: ψ drives the wrist toward the object's target pose, the policy (or a
     /// frozen PD hold) the fingers; the table stays.
     Motion,
+}
+
+/// What an episode is for, chosen at reset. Each begins in the grasp phase; after its grasp
+/// steps the environment switches to the phase the kind names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Episode {
+    /// Training: `task.grasp_steps` of grasp, then, when `task.motion.steps > 0`, the motion
+    /// phase toward the target set by [`GraspEnv::set_motion_target`], the fingers frozen as
+    /// `task.motion.freeze_fingers` says.
+    Training,
+    /// The stability test: `grasp_steps` of grasp (or of GT+PD settle), then test mode.
+    StabilityTest {
+        /// Control steps before test mode.
+        grasp_steps: usize,
+    },
+    /// Motion evaluation: `grasp_steps` of grasp, then the motion phase toward the target set
+    /// by [`GraspEnv::set_motion_target`].
+    Motion {
+        /// Control steps before the motion phase.
+        grasp_steps: usize,
+        /// Hold the fingers at their pose at the switch ("static grasp").
+        freeze_fingers: bool,
+    },
 }
 
 /// What one step returns.
@@ -75,6 +100,10 @@ pub struct GraspEnv {
     motion_step: usize,
     /// Finger PD targets frozen at the start of the motion phase ("static grasp" variant).
     frozen_fingers: Option<Vec<f64>>,
+    /// The kind of the current episode.
+    episode: Episode,
+    /// The phase the last step was taken in (grasp before the first).
+    last_step_phase: Phase,
 }
 
 impl GraspEnv {
@@ -108,16 +137,37 @@ impl GraspEnv {
             motion_target: Isometry3::identity(),
             motion_step: 0,
             frozen_fingers: None,
+            episode: Episode::Training,
+            last_step_phase: Phase::Grasp,
             label,
         };
-        env.reset(None)?;
+        env.reset(Episode::Training, None)?;
         Ok(env)
     }
 
-    /// Resets to the label's initial state; with `rng`, the reference's noise is added (wrist
-    /// x, y uniform ±`reset_noise_xy`, z + `reset_offset_z`, every rotation coordinate uniform
-    /// ±`reset_noise_rotation`).
-    pub fn reset(&mut self, rng: Option<&mut Xorshift>) -> Result<(), SimError> {
+    /// Starts an episode of kind `episode` at the label's initial state; with `rng`, the
+    /// reference's noise is added (wrist x, y uniform ±`reset_noise_xy`, z + `reset_offset_z`,
+    /// every rotation coordinate uniform ±`reset_noise_rotation`).
+    pub fn reset(&mut self, episode: Episode, rng: Option<&mut Xorshift>) -> Result<(), SimError> {
+        self.episode = episode;
+        self.reset_to_start(rng)?;
+        self.switch_phase_when_due();
+        Ok(())
+    }
+
+    /// Starts an episode of kind `episode` at the label's grasp configuration (base at the
+    /// label's wrist pose, wrist coordinates 0, fingers at the label) with the object at its
+    /// grasp pose, and holds that configuration by PD (the GT+PD baseline).
+    pub fn reset_at_label(&mut self, episode: Episode) -> Result<(), SimError> {
+        self.episode = episode;
+        let q = self.label.grasp_qpos.clone();
+        self.place(&q, self.label.object_grasp_pose, true)?;
+        self.switch_phase_when_due();
+        Ok(())
+    }
+
+    /// The label's initial state, with the reference's noise when `rng` is given.
+    fn reset_to_start(&mut self, rng: Option<&mut Xorshift>) -> Result<(), SimError> {
         let mut init = self.label.initial_qpos.clone();
         if let Some(rng) = rng {
             let c = &self.config;
@@ -130,14 +180,6 @@ impl GraspEnv {
         }
         let o = self.label.object_initial_pose;
         self.place(&init, o, false)
-    }
-
-    /// Places the hand directly at the label's grasp configuration (base at the label's wrist
-    /// pose, wrist coordinates 0, fingers at the label) with the object at its grasp pose, and
-    /// holds that configuration by PD (the GT+PD baseline).
-    pub fn reset_at_label(&mut self) -> Result<(), SimError> {
-        let q = self.label.grasp_qpos.clone();
-        self.place(&q, self.label.object_grasp_pose, true)
     }
 
     /// Starts an episode with the base at the wrist pose of `hand` (51 world-frame label
@@ -166,6 +208,7 @@ impl GraspEnv {
         self.hold = hold.then(|| q.clone());
         self.action_mean = q;
         self.phase = Phase::Grasp;
+        self.last_step_phase = Phase::Grasp;
         self.motion_target = self.label.object_grasp_pose.isometry();
         self.motion_step = 0;
         self.frozen_fingers = None;
@@ -239,21 +282,34 @@ impl GraspEnv {
 
     /// `−2·MPE − 0.25·geodesic` of the current object pose against the motion target.
     fn motion_reward(&self) -> f64 {
-        let o = self.object_pose();
-        let mpe = (o.translation.vector - self.motion_target.translation.vector).norm();
-        let geodesic = o.rotation.angle_to(&self.motion_target.rotation);
+        let (mpe, geodesic) = self.motion_error();
         -MOTION_REWARD_POSITION * mpe - MOTION_REWARD_ORIENTATION * geodesic
     }
 
-    /// Applies one action (51, residual, in units of the action scale) for one control step.
-    /// A non-finite simulation resets the episode (same label, no noise) and is reported.
+    /// The object's position error (m) and geodesic angle (rad) to the motion target.
+    pub fn motion_error(&self) -> (f64, f64) {
+        pose_error(&self.object_pose(), &self.motion_target)
+    }
+
+    /// The label's target contacts achieved now, as a fraction of them (0 when it has none).
+    pub fn contact_ratio(&self) -> f64 {
+        let touching: Vec<bool> = self.state.touching.iter().map(|&t| t > 0.5).collect();
+        contact_ratio(&self.label.target_contacts, &touching)
+    }
+
+    /// Applies one action (51, residual, in units of the action scale) for one control step,
+    /// then switches phase when the episode's grasp steps are done. A non-finite simulation
+    /// restarts the episode (same label, kind and motion target, no noise) and is reported.
     pub fn step(&mut self, action: &[f32]) -> Result<StepOutcome, SimError> {
+        self.last_step_phase = self.phase;
         let targets = self.targets(action);
         self.world.set_targets(&targets)?;
         let reset_after_nan = match self.world.step_control() {
             Ok(()) => false,
             Err(SimError::NonFiniteState(_)) => {
-                self.reset(None)?;
+                let target = self.motion_target;
+                self.reset(self.episode, None)?;
+                self.motion_target = target;
                 true
             }
             Err(e) => return Err(e),
@@ -288,6 +344,9 @@ impl GraspEnv {
         }
         if let Some(min) = self.config.reward_clip_min {
             reward.total = reward.total.max(min);
+        }
+        if !reset_after_nan {
+            self.switch_phase_when_due();
         }
         Ok(StepOutcome {
             reward,
@@ -356,27 +415,53 @@ impl GraspEnv {
         t
     }
 
-    /// Switches to test mode (the reference's `set_root_control` with the table removed): the
-    /// table is lowered out of reach, the wrist targets freeze at the current wrist coordinates,
-    /// the wrist translation gain becomes 500 and a feed-forward force of 10 × object mass acts
-    /// upward (world z expressed in the initial wrist frame).
-    pub fn enter_test_mode(&mut self) -> Result<(), SimError> {
+    /// Leaves the grasp phase once the episode's grasp steps are done, for the phase its kind
+    /// names (a training episode without a motion phase stays in the grasp phase).
+    fn switch_phase_when_due(&mut self) {
+        if self.phase != Phase::Grasp {
+            return;
+        }
+        match self.episode {
+            Episode::Training => {
+                let motion = &self.config.motion;
+                if motion.steps > 0 && self.step == self.config.grasp_steps {
+                    self.enter_motion_mode(motion.freeze_fingers);
+                }
+            }
+            Episode::StabilityTest { grasp_steps } => {
+                if self.step == grasp_steps {
+                    self.enter_test_mode();
+                }
+            }
+            Episode::Motion {
+                grasp_steps,
+                freeze_fingers,
+            } => {
+                if self.step == grasp_steps {
+                    self.enter_motion_mode(freeze_fingers);
+                }
+            }
+        }
+    }
+
+    /// Test mode (the reference's `set_root_control` with the table removed): the table is
+    /// lowered out of reach, the wrist targets freeze at the current wrist coordinates, the wrist
+    /// translation gain becomes 500 and a feed-forward force of 10 × object mass acts upward
+    /// (world z expressed in the initial wrist frame).
+    fn enter_test_mode(&mut self) {
         self.phase = Phase::Test;
         self.world.set_table_lowered(true);
         self.world
             .set_wrist_lift(TEST_MODE_TRANSLATION_GAIN, 10.0 * self.goal.object_mass);
         self.frozen_wrist.copy_from_slice(&self.state.q[..6]);
-        Ok(())
     }
 
-    /// Switches to the motion phase toward the object pose `target` (world): ψ biases the wrist
-    /// targets each step, the wrist translation gain becomes 500 with a feed-forward of 10 ×
-    /// object mass upward (as in test mode), the table stays. With `freeze_fingers`, the finger
-    /// targets stay at the current configuration ("static grasp": the policy's finger actions
-    /// are ignored).
-    pub fn enter_motion_mode(&mut self, target: Isometry3<f64>, freeze_fingers: bool) {
+    /// The motion phase toward the motion target: ψ biases the wrist targets each step, the
+    /// wrist translation gain becomes 500 with a feed-forward of 10 × object mass upward (as in
+    /// test mode), the table stays. With `freeze_fingers`, the finger targets stay at the
+    /// current configuration ("static grasp": the policy's finger actions are ignored).
+    fn enter_motion_mode(&mut self, freeze_fingers: bool) {
         self.phase = Phase::Motion;
-        self.motion_target = target;
         self.motion_step = 0;
         self.world
             .set_wrist_lift(TEST_MODE_TRANSLATION_GAIN, 10.0 * self.goal.object_mass);
@@ -409,9 +494,15 @@ impl GraspEnv {
         self.initial_wrist
     }
 
-    /// The current phase.
+    /// The current phase: the one the next step is taken in.
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// The phase the last step was taken in (the grasp phase before the first step): the phase
+    /// that produced the current state, as recordings label it.
+    pub fn phase_of_last_step(&self) -> Phase {
+        self.last_step_phase
     }
 
     /// Control steps since the reset.

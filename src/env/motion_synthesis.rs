@@ -50,10 +50,29 @@ pub fn wrist_targets(
     std::array::from_fn(|i| wrist_q[i] + if i < 3 { ft } else { fr } * d[i])
 }
 
+/// Position error (m) and geodesic angle (rad) between two poses.
+pub fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f64) {
+    let mpe = (current.translation.vector - target.translation.vector).norm();
+    let geodesic = current.rotation.angle_to(&target.rotation);
+    (mpe, geodesic)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    #[test]
+    fn pose_error_is_distance_and_rotation_angle() {
+        let a = Isometry3::translation(0.1, 0.2, 0.3);
+        let b = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.1, 0.5, 0.7),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.4),
+        );
+        let (mpe, geo) = pose_error(&a, &b);
+        assert!((mpe - 0.5).abs() < 1e-12);
+        assert!((geo - 0.4).abs() < 1e-12);
+    }
 
     #[test]
     fn bias_is_ramped_and_expressed_in_the_initial_wrist_frame() {

@@ -6,7 +6,7 @@ use crate::data::labels::GraspLabel;
 use crate::data::mesh::{object_spec, MeshCollision};
 use crate::data::motion_targets::MotionTarget;
 use crate::env::config::{GraspTaskConfig, MotionPhaseConfig};
-use crate::env::grasp_env::GraspEnv;
+use crate::env::grasp_env::{Episode, GraspEnv};
 use crate::env::reward::RewardTerms;
 use crate::env::ACTION_DIM;
 use crate::rng::{Rng, Xorshift};
@@ -133,22 +133,26 @@ impl VecEnv {
         Ok(())
     }
 
-    /// Resets every environment; with `noise`, the reference's reset noise.
-    pub fn reset(&mut self, noise: bool) -> Result<(), SimError> {
+    /// Starts an episode of kind `episode` in every environment; with `noise`, the reference's
+    /// reset noise.
+    pub fn reset(&mut self, episode: Episode, noise: bool) -> Result<(), SimError> {
         let envs = &mut self.envs;
         let rngs = &mut self.rngs;
         self.pool.install(|| {
             envs.par_iter_mut()
                 .zip(rngs.par_iter_mut())
-                .try_for_each(|(e, r)| e.reset(noise.then_some(r)))
+                .try_for_each(|(e, r)| e.reset(episode, noise.then_some(r)))
         })
     }
 
-    /// Places every environment at its label's grasp pose, held by PD (GT+PD).
-    pub fn reset_at_labels(&mut self) -> Result<(), SimError> {
+    /// Starts an episode of kind `episode` in every environment at its label's grasp pose,
+    /// held by PD (GT+PD).
+    pub fn reset_at_labels(&mut self, episode: Episode) -> Result<(), SimError> {
         let envs = &mut self.envs;
-        self.pool
-            .install(|| envs.par_iter_mut().try_for_each(|e| e.reset_at_label()))
+        self.pool.install(|| {
+            envs.par_iter_mut()
+                .try_for_each(|e| e.reset_at_label(episode))
+        })
     }
 
     /// Writes all observations, row-major (N × observation_dim).
@@ -234,26 +238,5 @@ impl VecEnv {
             out.motion_rewards.push(o.motion_reward);
         }
         Ok(out)
-    }
-
-    /// Switches every environment to test mode (see [`GraspEnv::enter_test_mode`]).
-    pub fn enter_test_mode(&mut self) -> Result<(), SimError> {
-        let envs = &mut self.envs;
-        self.pool
-            .install(|| envs.par_iter_mut().try_for_each(|e| e.enter_test_mode()))
-    }
-
-    /// Switches environment i to the motion phase toward `targets[i]` (world object poses; see
-    /// [`GraspEnv::enter_motion_mode`]).
-    pub fn enter_motion_mode(
-        &mut self,
-        targets: &[nalgebra::Isometry3<f64>],
-        freeze_fingers: bool,
-    ) -> anyhow::Result<()> {
-        self.set_motion_targets(targets)?;
-        for (e, t) in self.envs.iter_mut().zip(targets) {
-            e.enter_motion_mode(*t, freeze_fingers);
-        }
-        Ok(())
     }
 }

@@ -3,6 +3,7 @@
 //! position) and the geodesic distance of the orientations (rad, the angle of R_targetᵀ·R).
 
 use crate::data::episode::EpisodeRecord;
+use crate::env::grasp_env::Episode;
 use crate::env::vec_env::VecEnv;
 use crate::eval::runner::{new_records, record_step, Controller};
 use crate::rl::checkpoint::PolicySnapshot;
@@ -55,13 +56,6 @@ impl MotionTotals {
     }
 }
 
-/// Position error (m) and geodesic angle (rad) between two poses.
-pub fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f64) {
-    let mpe = (current.translation.vector - target.translation.vector).norm();
-    let geodesic = current.rotation.angle_to(&target.rotation);
-    (mpe, geodesic)
-}
-
 /// Runs `grasp_steps` of grasp phase (policy acting, deterministic), then `motion_steps` of
 /// motion toward
 /// `targets[i]` for environment i; `label_of(i)` and `target_of(i)` name the label and target.
@@ -84,7 +78,13 @@ pub fn motion_episodes(
     record: bool,
 ) -> anyhow::Result<(Vec<MotionResult>, Vec<EpisodeRecord>)> {
     let n = venv.len();
-    venv.reset(false)?;
+    venv.reset(
+        Episode::Motion {
+            grasp_steps,
+            freeze_fingers,
+        },
+        false,
+    )?;
     venv.set_motion_targets(targets)?;
     let mut records = if record {
         new_records(venv, &label_of)
@@ -96,9 +96,6 @@ pub fn motion_episodes(
     for k in 0..grasp_steps + motion_steps {
         if record {
             record_step(venv, &mut records);
-        }
-        if k == grasp_steps {
-            venv.enter_motion_mode(targets, freeze_fingers)?;
         }
         venv.observe(&mut obs);
         let mut a = controller.act(&obs, n);
@@ -116,7 +113,7 @@ pub fn motion_episodes(
         .iter()
         .enumerate()
         .map(|(i, e)| {
-            let (mpe_m, geodesic_rad) = pose_error(&e.object_pose(), &targets[i]);
+            let (mpe_m, geodesic_rad) = e.motion_error();
             let contacts = e.world().contacts();
             MotionResult {
                 label: label_of(i),
@@ -134,18 +131,9 @@ pub fn motion_episodes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{UnitQuaternion, Vector3};
 
     #[test]
-    fn pose_error_is_distance_and_rotation_angle() {
-        let a = Isometry3::translation(0.1, 0.2, 0.3);
-        let b = Isometry3::from_parts(
-            nalgebra::Translation3::new(0.1, 0.5, 0.7),
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.4),
-        );
-        let (mpe, geo) = pose_error(&a, &b);
-        assert!((mpe - 0.5).abs() < 1e-12);
-        assert!((geo - 0.4).abs() < 1e-12);
+    fn motion_totals_are_means_over_episodes() {
         let totals = MotionTotals::of(&[
             MotionResult {
                 label: 0,

@@ -2,7 +2,7 @@
 //! deterministically (the Gaussian mean).
 
 use crate::data::episode::EpisodeRecord;
-use crate::env::grasp_env::Phase;
+use crate::env::grasp_env::{Episode, Phase};
 use crate::env::vec_env::VecEnv;
 use crate::env::ACTION_DIM;
 use crate::eval::grasp_test::{GraspTestResult, SlipTracker, StabilityProtocol};
@@ -46,7 +46,7 @@ pub(crate) fn record_step(venv: &VecEnv, records: &mut [EpisodeRecord]) {
         r.object_pose.push(s.object_pose);
         r.contacts.push(s.touching.clone());
         r.impulses.push(s.impulses.clone());
-        r.phase.push(match e.phase() {
+        r.phase.push(match e.phase_of_last_step() {
             Phase::Grasp => 0.0,
             Phase::Test => 1.0,
             Phase::Motion => 2.0,
@@ -98,9 +98,12 @@ pub fn grasp_stability(
     record: bool,
 ) -> Result<(Vec<GraspTestResult>, Vec<EpisodeRecord>), SimError> {
     let n = venv.len();
+    let episode = Episode::StabilityTest {
+        grasp_steps: protocol.grasp_steps,
+    };
     match controller {
-        Controller::Policy(_) => venv.reset(false)?,
-        Controller::HoldLabel => venv.reset_at_labels()?,
+        Controller::Policy(_) => venv.reset(episode, false)?,
+        Controller::HoldLabel => venv.reset_at_labels(episode)?,
     }
     let at_label = match (controller, probe) {
         (Controller::HoldLabel, Some(p)) => measure_all(venv, p),
@@ -123,14 +126,7 @@ pub fn grasp_stability(
             record_step(venv, &mut records);
         }
     }
-    let contact_ratio: Vec<f64> = venv
-        .envs()
-        .iter()
-        .map(|e| {
-            let touching: Vec<bool> = e.state().touching.iter().map(|&t| t > 0.5).collect();
-            crate::eval::grasp_test::contact_ratio(&e.label().target_contacts, &touching)
-        })
-        .collect();
+    let contact_ratio: Vec<f64> = venv.envs().iter().map(|e| e.contact_ratio()).collect();
     let interpenetration = match probe {
         Some(p) => measure_all(venv, p),
         None => vec![Interpenetration::NOT_MEASURED; n],
@@ -144,7 +140,6 @@ pub fn grasp_stability(
         .iter()
         .map(|e| SlipTracker::start(position(e)))
         .collect();
-    venv.enter_test_mode()?;
     for k in 0..protocol.test_steps {
         venv.observe(&mut obs);
         let a = controller.act(&obs, n);

@@ -7,6 +7,7 @@
 //! actions) acting beside a frozen grasp policy.
 
 use crate::env::config::MotionController;
+use crate::env::grasp_env::Episode;
 use crate::env::reward::RewardTerms;
 use crate::env::vec_env::{replace_wrist_actions, VecEnv, VecStep};
 use crate::env::ACTION_DIM;
@@ -215,7 +216,7 @@ impl Trainer {
         let n_envs = self.venv.len();
         let motion = self.cfg.task.motion.clone();
         let grasp_steps = self.cfg.task.grasp_steps;
-        self.venv.reset(true)?;
+        self.venv.reset(Episode::Training, true)?;
         let mut rollout = Rollout::new(n_envs, self.cfg.ppo.sampling_std(&self.learner));
         let mut metrics = IterationMetrics {
             iteration: self.iteration + 1,
@@ -223,16 +224,22 @@ impl Trainer {
         };
         let nan_before = self.venv.nan_resets;
         // Flat-RL and learned ψ observe the target from the first step: sample it up front.
-        let mut targets = None;
-        if motion.steps > 0 && motion.controller != MotionController::Psi {
+        let targets_up_front = motion.steps > 0 && motion.controller != MotionController::Psi;
+        if targets_up_front {
             let t = self.venv.sample_motion_targets(&motion, &mut self.rng);
             self.venv.set_motion_targets(&t)?;
-            targets = Some(t);
         }
         let mut sums = RewardTerms::default();
         let mut learner_reward = 0.0;
         for step in 0..self.cfg.task.episode_steps() {
             let (actions, learner_acted) = self.act(&mut rollout, step >= grasp_steps);
+            let last_grasp_step = step + 1 == grasp_steps;
+            if last_grasp_step && motion.steps > 0 && !targets_up_front {
+                // ψ's targets are drawn when the grasp phase ends (after this step's actions).
+                let t = self.venv.sample_motion_targets(&motion, &mut self.rng);
+                self.venv.set_motion_targets(&t)?;
+            }
+            // The environments enter the motion phase themselves after this step.
             let out = self.venv.step(&actions)?;
             let rewards = self.learner_rewards(&out);
             if learner_acted {
@@ -242,16 +249,9 @@ impl Trainer {
                 learner_reward += r;
                 sums.accumulate(t);
             }
-            if step + 1 == grasp_steps {
+            if last_grasp_step {
                 metrics.contact_ratio_end_of_grasp =
                     out.terms.iter().map(|t| t.contact).sum::<f64>() / n_envs as f64;
-                if motion.steps > 0 {
-                    let t = match targets.take() {
-                        Some(t) => t,
-                        None => self.venv.sample_motion_targets(&motion, &mut self.rng),
-                    };
-                    self.venv.enter_motion_mode(&t, motion.freeze_fingers)?;
-                }
             }
         }
         let total = (self.cfg.task.episode_steps() * n_envs) as f64;
@@ -311,12 +311,7 @@ impl Trainer {
         if self.cfg.task.motion.steps == 0 {
             return (f64::NAN, f64::NAN);
         }
-        let errors: Vec<(f64, f64)> = self
-            .venv
-            .envs()
-            .iter()
-            .map(|e| crate::eval::motion::pose_error(&e.object_pose(), &e.motion_target()))
-            .collect();
+        let errors: Vec<(f64, f64)> = self.venv.envs().iter().map(|e| e.motion_error()).collect();
         let n = errors.len().max(1) as f64;
         (
             errors.iter().map(|e| e.0).sum::<f64>() / n,
