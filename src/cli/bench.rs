@@ -36,6 +36,10 @@ pub enum BenchCommand {
         /// `--set sim.substeps=7` (keys as in a config's `sim` section).
         #[arg(long = "set", value_name = "sim.KEY=VALUE")]
         sets: Vec<String>,
+        /// Also measure the 52-link reference articulation (one thread, its defaults) in the same
+        /// run and report the ratio of the measured setting to it (`vs_reference` in the JSON).
+        #[arg(long)]
+        vs_reference: bool,
     },
     /// One PPO update on the reference batch shape (default 200 envs × 195 steps, obs 279).
     Ppo {
@@ -183,6 +187,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             json,
             sim_model,
             sets,
+            vs_reference,
         } => {
             let model = HandModel::builtin_mano();
             let defaults = match sim_model {
@@ -225,6 +230,32 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 );
             }
             report.insert("config".into(), serde_json::to_value(&config)?);
+            if vs_reference {
+                let reference = SimConfig::reference();
+                let mut ratios = serde_json::Map::new();
+                for (name, scenario) in [
+                    ("free", BenchScenario::Free),
+                    ("holding", BenchScenario::Holding),
+                ] {
+                    let (r, _, _) = measure_median(&model, &reference, scenario, 1, steps, rounds)?;
+                    let own = report[name]["control_steps_per_s_per_core"]
+                        .as_f64()
+                        .expect("measured above");
+                    let ratio = own / r.control_steps_per_s_per_core;
+                    println!(
+                        "{name:8} reference articulation 1 thread: {:8.1} control steps/s/core; this setting {ratio:.2}×",
+                        r.control_steps_per_s_per_core
+                    );
+                    ratios.insert(
+                        name.to_string(),
+                        serde_json::json!({
+                            "reference_control_steps_per_s_per_core": r.control_steps_per_s_per_core,
+                            "ratio": ratio,
+                        }),
+                    );
+                }
+                report.insert("vs_reference".into(), ratios.into());
+            }
             if let Some(path) = json {
                 std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
                     .with_context(|| format!("writing {}", path.display()))?;

@@ -232,13 +232,14 @@ impl SimConfig {
 
     /// The fast articulation: split wrist/finger multibodies with ball joints at the
     /// reference's physics step, dt 2.22 ms × 13 substeps (the reference's 0.03 s control step
-    /// holds 13 whole steps, 28.9 ms), one solver iteration with 32 internal PGS passes (they
-    /// keep the finger welds tight without rebuilding mass matrices), and the calibrated
-    /// contact spring of [`ContactSolverConfig::calibrated`].
+    /// holds 13 whole steps, 28.9 ms), one solver iteration with 16 internal PGS passes (they
+    /// keep the finger welds tight without rebuilding mass matrices; 16 hold the GT+PD labels
+    /// as 32 do, within 0.016, and run 1.23× faster holding, `docs/RESULTS.md`), and the
+    /// calibrated contact spring of [`ContactSolverConfig::calibrated`].
     pub fn fast() -> Self {
         Self {
             articulation: ArticulationKind::Fast,
-            internal_pgs_iterations: 32,
+            internal_pgs_iterations: 16,
             contact: ContactSolverConfig::calibrated(),
             ..Self::reference()
         }
