@@ -29,6 +29,14 @@ pub struct TensorData {
 pub fn read_torch_tensors(path: &Path) -> anyhow::Result<HashMap<String, TensorData>> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
+    torch_tensors_from_bytes(bytes, &file)
+}
+
+/// As [`read_torch_tensors`], from the bytes of a `torch.save` zip; `file` names it in errors.
+pub fn torch_tensors_from_bytes(
+    bytes: Vec<u8>,
+    file: &str,
+) -> anyhow::Result<HashMap<String, TensorData>> {
     let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes))
         .map_err(|e| anyhow::anyhow!("{file}: not a torch.save zip: {e}"))?;
     let pkl_name = zip

@@ -189,9 +189,14 @@ impl HandModel {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path)
             .map_err(|e| HandModelError::new(&file, "file", format!("cannot read: {e}")))?;
-        let model: HandModel = serde_json::from_str(&text)
-            .map_err(|e| HandModelError::new(&file, format!("line {}", e.line()), e.to_string()))?;
-        model.validate(&file)?;
+        Self::from_json_str(&text, &file)
+    }
+
+    /// Parses and validates a JSON hand description; `file` names it in errors.
+    pub fn from_json_str(text: &str, file: &str) -> Result<Self, HandModelError> {
+        let model: HandModel = serde_json::from_str(text)
+            .map_err(|e| HandModelError::new(file, format!("line {}", e.line()), e.to_string()))?;
+        model.validate(file)?;
         Ok(model)
     }
 

@@ -1,6 +1,7 @@
-//! Built-in physical scenes for tests and benchmarks ([`scenes`]: no reference data needed) and
-//! the simulator's throughput measurement on them ([`throughput`]). They drive the physics
-//! library from outside; nothing in [`crate::sim`] depends on them.
+//! Test and benchmark infrastructure that drives the library from outside: built-in physical
+//! scenes ([`scenes`]: no reference data needed), the simulator's throughput measurement on them
+//! ([`throughput`]) and the parser fuzzer ([`fuzz`]). Nothing in [`crate::sim`] depends on them.
 
+pub mod fuzz;
 pub mod scenes;
 pub mod throughput;
