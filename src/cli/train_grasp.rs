@@ -157,9 +157,9 @@ fn progress_line(m: &IterationMetrics) -> String {
         m.mean_reward,
         m.terms.contact,
         m.terms.impulse,
-        m.mean_std,
-        m.learning_rate,
-        m.kl,
+        m.update.mean_std,
+        m.update.learning_rate,
+        m.update.kl,
         m.env_steps_per_s,
     );
     if !m.test_success.is_nan() {

@@ -2,6 +2,7 @@
 //! TensorBoard scalars.
 
 use crate::env::reward::RewardTerms;
+use crate::rl::ppo::UpdateStats;
 use anyhow::Context;
 use serde::Serialize;
 use std::io::Write;
@@ -23,18 +24,9 @@ pub struct IterationMetrics {
     pub terms: RewardTerms,
     /// Mean fraction of target contacts achieved at the last grasp-phase step.
     pub contact_ratio_end_of_grasp: f64,
-    /// PPO surrogate loss (last epoch's mean).
-    pub surrogate_loss: f64,
-    /// Value loss.
-    pub value_loss: f64,
-    /// Mean KL between the sampling and updated policies.
-    pub kl: f64,
-    /// Gradient norm before clipping.
-    pub grad_norm: f64,
-    /// Learning rate after the adaptive schedule.
-    pub learning_rate: f64,
-    /// Mean action standard deviation of the learned σ.
-    pub mean_std: f64,
+    /// The PPO update's statistics (losses, KL, gradient norm, learning rate, mean σ).
+    #[serde(flatten)]
+    pub update: UpdateStats,
     /// Environment steps per second of wall clock while collecting.
     pub env_steps_per_s: f64,
     /// Wall-clock seconds of the PPO update.

@@ -345,12 +345,7 @@ impl Trainer {
             &mut self.rng,
         );
         metrics.update_s = t.elapsed().as_secs_f64();
-        metrics.surrogate_loss = stats.surrogate_loss;
-        metrics.value_loss = stats.value_loss;
-        metrics.kl = stats.kl;
-        metrics.grad_norm = stats.grad_norm;
-        metrics.learning_rate = stats.learning_rate;
-        metrics.mean_std = stats.mean_std;
+        metrics.update = stats;
     }
 
     /// The learner as a policy.
