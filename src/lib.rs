@@ -3,7 +3,8 @@
 //!
 //! Layout: [`sim`] physics only; [`data`] labels, objects and meshes; [`env`] the D-Grasp task;
 //! [`rl`] PPO (task-agnostic); [`eval`] metrics and baselines; [`view`] headless pictures and
-//! glTF of episodes and runs; [`cli`] the subcommands.
+//! glTF of episodes and runs; [`run`] configs, run directories and policy loading; [`shard`]
+//! the split of work items over processes (job arrays); [`cli`] the subcommands.
 
 pub mod cli;
 pub mod data;
@@ -13,6 +14,7 @@ pub mod io;
 pub mod rl;
 pub mod rng;
 pub mod run;
+pub mod shard;
 pub mod sim;
 pub mod testbed;
 pub mod view;

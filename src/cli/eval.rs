@@ -13,16 +13,17 @@ use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
 use crate::env::config::MotionController;
 use crate::env::vec_env::VecEnv;
-use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals, StabilityProtocol, PROTOCOL};
+use crate::eval::grasp_test::{GraspTestTotals, PROTOCOL};
 use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
 use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
-use crate::eval::motion::{motion_episodes, MotionResult, MotionTotals};
+use crate::eval::motion::{motion_episodes, MotionTotals};
+use crate::eval::report::{EvalReport, GraspReport, MotionReport, ReportSource, ShardPart};
 use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::run::labels::{load_label_selection, DEMO_LABELS};
 use crate::run::policy::{load_motion_policy, load_policy};
-use crate::sim::config::SimConfig;
+use crate::shard::{Shard, ShardOrder};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
@@ -100,6 +101,14 @@ pub struct EvalArgs {
     /// settings used).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+    /// Evaluate one shard of the selected labels: `I/N` (0-based I) or `slurm` (the Slurm array
+    /// task: `SLURM_ARRAY_TASK_ID` − `SLURM_ARRAY_TASK_MIN` of `SLURM_ARRAY_TASK_COUNT`). The
+    /// JSON then holds the shard's labels and a `shard` key; `dgrasp merge` combines the parts.
+    #[arg(long)]
+    shard: Option<String>,
+    /// How labels are dealt to shards: `contiguous` blocks or `strided` (every N-th label).
+    #[arg(long, value_enum, default_value_t = ShardOrder::Contiguous)]
+    shard_order: ShardOrder,
 }
 
 /// ψ steps of the reference's motion evaluation (`runner_motion.py:182`: 60 + 135 + 50 steps,
@@ -155,6 +164,8 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
         penetration_resolution_mm: 1.0,
         batch: 1,
         sets: Vec::new(),
+        shard: None,
+        shard_order: ShardOrder::Contiguous,
     })
 }
 
@@ -175,7 +186,39 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         .labels
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
-    let (file_index, mut labels) = load_label_selection(&labels_path, a.object, a.label)?;
+    let (file_index, labels) = load_label_selection(&labels_path, a.object, a.label)?;
+    let (shard, positions) = match &a.shard {
+        Some(spec) => {
+            let shard = Shard::parse(spec, a.shard_order, |k| std::env::var(k).ok())?;
+            let part = ShardPart {
+                shard,
+                selected_labels: labels.len(),
+            };
+            (Some(part), shard.select(labels.len()))
+        }
+        None => (None, (0..labels.len()).collect()),
+    };
+    let file_index: Vec<usize> = positions.iter().map(|&p| file_index[p]).collect();
+    let mut labels: Vec<GraspLabel> = positions.iter().map(|&p| labels[p].clone()).collect();
+    if let Some(part) = &shard {
+        eprintln!(
+            "shard {}/{} ({}): {} of the {} selected labels",
+            part.shard.index,
+            part.shard.count,
+            part.shard.order.name(),
+            labels.len(),
+            part.selected_labels
+        );
+    }
+    let source = ReportSource {
+        policy: a.policy.display().to_string(),
+        policy_fingerprint: policy
+            .as_ref()
+            .map(|p| ReportSource::policy_fingerprint(p, None)),
+        labels_fingerprint: file_fingerprint(&labels_path)?,
+        object: a.object,
+        label: a.label,
+    };
     let data = a.data.clone().or_else(crate::data::default_data_dir);
     let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();
@@ -188,10 +231,15 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         })?;
         return run_motion(
             &a,
-            policy,
-            &cfg,
-            &labels,
-            &file_index,
+            MotionInputs {
+                policy,
+                cfg: &cfg,
+                labels: &labels,
+                file_index: &file_index,
+                positions: &positions,
+                source,
+                shard,
+            },
             data.as_deref(),
             threads,
         );
@@ -269,12 +317,27 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     if let Some(dir) = &a.record {
         write_records(dir, &records)?;
     }
-    let report = report(&results, &labels_path, protocol, &cfg.sim);
+    let report = GraspReport::new(
+        results,
+        PROTOCOL,
+        protocol,
+        cfg.sim.clone(),
+        &labels_path,
+        source,
+        shard,
+    );
     print_table(&report);
     if let Some(path) = &a.json {
-        write_report(path, &report)?;
+        write_report(path, EvalReport::Grasp(report))?;
     }
     Ok(())
+}
+
+/// FNV-1a of a file's bytes (the label file's identity in reports).
+fn file_fingerprint(path: &Path) -> anyhow::Result<String> {
+    let bytes =
+        std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    Ok(crate::io::json::fnv1a64(&bytes))
 }
 
 /// The hand's solids for the interpenetration measures: the visual meshes of the MANO URDF
@@ -357,10 +420,9 @@ fn create_dir(dir: &Path) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))
 }
 
-/// Writes a report as pretty JSON.
-fn write_report(path: &Path, report: &impl serde::Serialize) -> anyhow::Result<()> {
-    std::fs::write(path, serde_json::to_string_pretty(report)? + "\n")
-        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
+/// Writes a report as pretty JSON, atomically (a re-run shard replaces its part whole).
+fn write_report(path: &Path, report: EvalReport) -> anyhow::Result<()> {
+    report.write(path)?;
     eprintln!("wrote {}", path.display());
     Ok(())
 }
@@ -383,23 +445,46 @@ fn motion_targets(spec: &str, data: Option<&Path>) -> anyhow::Result<(PathBuf, V
     Ok((path, targets))
 }
 
-/// `eval --task motion`: every label with its targets, in batches; table and JSON.
+/// What a motion evaluation runs on: the policy and config, the (shard's) labels with their
+/// indices in the file and positions in the unsharded selection, and the report's source and
+/// shard.
+struct MotionInputs<'a> {
+    policy: &'a PolicySnapshot,
+    cfg: &'a TrainConfig,
+    labels: &'a [GraspLabel],
+    file_index: &'a [usize],
+    positions: &'a [usize],
+    source: ReportSource,
+    shard: Option<ShardPart>,
+}
+
+/// `eval --task motion`: every label with its targets, in batches; table and JSON. Label k of
+/// the unsharded selection gets targets k·N … k·N+N−1, so a shard runs exactly its part of the
+/// unsharded episodes.
 fn run_motion(
     a: &EvalArgs,
-    policy: &PolicySnapshot,
-    cfg: &TrainConfig,
-    labels: &[GraspLabel],
-    file_index: &[usize],
+    inputs: MotionInputs,
     data: Option<&Path>,
     threads: usize,
 ) -> anyhow::Result<()> {
+    let MotionInputs {
+        policy,
+        cfg,
+        labels,
+        file_index,
+        positions,
+        mut source,
+        shard,
+    } = inputs;
     let (targets_path, targets) = motion_targets(&a.targets, data)?;
     let static_grasp = a.static_grasp || cfg.task.motion.freeze_fingers;
     let per = a.targets_per_label.max(1);
     // Episodes: (position in `labels`, target index).
     let n_targets = targets.len();
-    let episodes: Vec<(usize, usize)> = (0..labels.len())
-        .flat_map(|k| (0..per).map(move |j| (k, (k * per + j) % n_targets)))
+    let episodes: Vec<(usize, usize)> = positions
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &k)| (0..per).map(move |j| (i, (k * per + j) % n_targets)))
         .collect();
     eprintln!(
         "eval motion: {} labels × {per} targets of {} = {} episodes, grasp {} + motion {} steps{}",
@@ -418,6 +503,10 @@ fn run_motion(
         } else {
             None
         };
+    source.policy_fingerprint = Some(ReportSource::policy_fingerprint(
+        policy,
+        wrist_policy.as_ref(),
+    ));
     if let Some(dir) = &a.record {
         create_dir(dir)?;
     }
@@ -462,21 +551,25 @@ fn run_motion(
             &format!("held so far {held}/{}", results.len()),
         );
     }
-    let mut by_object: BTreeMap<u32, Vec<MotionResult>> = BTreeMap::new();
-    for r in &results {
-        by_object.entry(r.object).or_default().push(r.clone());
+    let report = MotionReport {
+        labels: a
+            .labels
+            .as_ref()
+            .map_or(DEMO_LABELS.into(), |p| p.display().to_string()),
+        targets: targets_path.display().to_string(),
+        targets_per_label: per,
+        grasp_steps: cfg.task.grasp_steps + 1,
+        motion_steps: a.motion_steps,
+        static_grasp,
+        controller: cfg.task.motion.controller,
+        sim: cfg.sim.clone(),
+        source,
+        shard,
+        total: MotionTotals::default(),
+        per_object: BTreeMap::new(),
+        per_episode: Vec::new(),
     }
-    let report = serde_json::json!({
-        "labels": a.labels.as_ref().map_or(DEMO_LABELS.into(), |p| p.display().to_string()),
-        "targets": targets_path.display().to_string(),
-        "grasp_steps": cfg.task.grasp_steps + 1,
-        "motion_steps": a.motion_steps,
-        "static_grasp": static_grasp,
-        "controller": cfg.task.motion.controller,
-        "total": MotionTotals::of(&results),
-        "per_object": by_object.iter().map(|(k, v)| (k.to_string(), MotionTotals::of(v))).collect::<BTreeMap<_, _>>(),
-        "per_episode": results,
-    });
+    .with_episodes(results);
     println!(
         "{:>8} {:>9} {:>9} {:>9} {:>14}",
         "object", "episodes", "success", "MPE m", "geodesic rad"
@@ -487,12 +580,12 @@ fn run_motion(
             t.n_episodes, t.success, t.mpe_m, t.geodesic_rad
         )
     };
-    for (id, v) in &by_object {
-        row(&id.to_string(), &MotionTotals::of(v));
+    for (id, t) in &report.per_object {
+        row(&id.to_string(), t);
     }
-    row("total", &MotionTotals::of(&results));
+    row("total", &report.total);
     if let Some(path) = &a.json {
-        write_report(path, &report)?;
+        write_report(path, EvalReport::Motion(report))?;
     }
     Ok(())
 }
@@ -527,51 +620,8 @@ fn correct_labels(
     Ok(corrected.into_iter().map(|c| c.0).collect())
 }
 
-/// The JSON report.
-#[derive(serde::Serialize)]
-struct Report {
-    /// The stability-test protocol ([`PROTOCOL`]) and its schedule.
-    protocol: &'static str,
-    schedule: StabilityProtocol,
-    /// The simulator settings the episodes ran with (the policy's, with any `--set`).
-    sim: SimConfig,
-    labels: String,
-    total: GraspTestTotals,
-    per_object: BTreeMap<u32, GraspTestTotals>,
-    successful_labels: Vec<usize>,
-    per_label: Vec<GraspTestResult>,
-}
-
-fn report(
-    results: &[GraspTestResult],
-    labels: &Path,
-    schedule: StabilityProtocol,
-    sim: &SimConfig,
-) -> Report {
-    let mut by_object: BTreeMap<u32, Vec<GraspTestResult>> = BTreeMap::new();
-    for r in results {
-        by_object.entry(r.object).or_default().push(r.clone());
-    }
-    Report {
-        protocol: PROTOCOL,
-        schedule,
-        sim: sim.clone(),
-        labels: labels.display().to_string(),
-        total: GraspTestTotals::of(results),
-        per_object: by_object
-            .iter()
-            .map(|(k, v)| (*k, GraspTestTotals::of(v)))
-            .collect(),
-        successful_labels: results
-            .iter()
-            .filter(|r| r.success)
-            .map(|r| r.label)
-            .collect(),
-        per_label: results.to_vec(),
-    }
-}
-
-fn print_table(r: &Report) {
+/// The per-object table of a stability-test report.
+fn print_table(r: &GraspReport) {
     println!(
         "{:>8} {:>7} {:>9} {:>18} {:>14} {:>11} {:>10}",
         "object", "labels", "success", "SimDist mm (std)", "contact ratio", "penetr cm3", "vol cm3"

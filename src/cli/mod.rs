@@ -5,6 +5,7 @@ mod eval;
 mod hand;
 mod import_policy;
 mod labels;
+mod merge;
 mod progress;
 mod synth_labels;
 mod train_grasp;
@@ -29,6 +30,9 @@ enum Command {
     TrainMotion(train_grasp::TrainGraspArgs),
     /// Evaluate a trained policy with the grasp stability test (success, SimDist, contact ratio).
     Eval(eval::EvalArgs),
+    /// Merge the JSON parts of a sharded evaluation (`eval --shard I/N`) into the unsharded
+    /// report.
+    Merge(merge::MergeArgs),
     /// Run and record one label's stability-test episode (default: the demo policy and labels).
     Rollout(eval::RolloutArgs),
     /// Render a recorded episode to PNG frames and a contact sheet (software, headless).
@@ -59,6 +63,7 @@ pub fn main() -> ExitCode {
         Command::TrainGrasp(a) => train_grasp::run(a),
         Command::TrainMotion(a) => train_grasp::run_motion(a),
         Command::Eval(a) => eval::run(a),
+        Command::Merge(a) => merge::run(a),
         Command::Rollout(a) => eval::rollout(a),
         Command::Render(a) => view::render(a),
         Command::ExportGltf(a) => view::export_gltf(a),

@@ -7,7 +7,8 @@
 //! nor is below z = 0.1; SimDist is its mean displacement per control step until just before
 //! the slip.
 
-use serde::Serialize;
+use crate::io::json::f64_or_nan;
+use serde::{Deserialize, Serialize};
 
 /// Height (m) the object must stay above during the test window (`Environment.hpp:728`).
 pub const FALL_HEIGHT: f64 = 0.1;
@@ -16,7 +17,7 @@ pub const FALL_HEIGHT: f64 = 0.1;
 pub const PROTOCOL: &str = "dgrasp_test-v1";
 
 /// The stability test's schedule, derived from the task's step counts as `runner.py` does.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StabilityProtocol {
     /// Control steps before the switch to test mode. `runner.py:306` switches when
     /// `step > grasp_steps`, so the policy acts `pre_grasp_steps + 1` steps with the table up.
@@ -67,7 +68,7 @@ impl StabilityProtocol {
 }
 
 /// Per-label result of the stability test.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GraspTestResult {
     /// Label index in its file.
     pub label: usize,
@@ -77,20 +78,26 @@ pub struct GraspTestResult {
     pub success: bool,
     /// SimDist: mean object displacement per control step (mm) over the observations before
     /// the slip (`runner.py:349-353`).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub sim_dist_mm: f64,
     /// Achieved / target contacts at the end of the grasp phase.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub contact_ratio: f64,
     /// Observed test steps before the first slip (all observations when none).
     pub held_steps: usize,
     /// Interpenetration at the end of the grasp phase (cm³): the literature's surface-voxel
     /// measure (`eval::interpenetration`), the paper's table 1.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub interpenetration_cm3: f64,
     /// Hand volume inside the solid object at the end of the grasp phase (cm³).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub intersection_volume_cm3: f64,
     /// GT+PD and GT+IK: the surface-voxel measure at the label pose itself, before any
     /// simulation step (cm³; NaN for a policy).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub label_interpenetration_cm3: f64,
     /// GT+PD and GT+IK: the intersection volume at the label pose (cm³; NaN for a policy).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub label_intersection_volume_cm3: f64,
 }
 
@@ -161,23 +168,31 @@ pub struct SlipScore {
 }
 
 /// Totals over labels.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GraspTestTotals {
     /// Success rate.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub success: f64,
     /// Mean SimDist (mm).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub sim_dist_mm: f64,
     /// Std of SimDist (mm).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub sim_dist_std_mm: f64,
     /// Mean contact ratio.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub contact_ratio: f64,
     /// Mean surface-voxel interpenetration at the end of the grasp phase (cm³).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub interpenetration_cm3: f64,
     /// Mean intersection volume at the end of the grasp phase (cm³).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub intersection_volume_cm3: f64,
     /// GT+PD / GT+IK: mean surface-voxel interpenetration at the label pose (cm³).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub label_interpenetration_cm3: f64,
     /// GT+PD / GT+IK: mean intersection volume at the label pose (cm³).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub label_intersection_volume_cm3: f64,
     /// Labels.
     pub n_labels: usize,

@@ -4,4 +4,5 @@ pub mod grasp_test;
 pub mod interpenetration;
 pub mod label_ik;
 pub mod motion;
+pub mod report;
 pub mod runner;

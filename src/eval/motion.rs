@@ -10,7 +10,7 @@ use crate::rl::checkpoint::PolicySnapshot;
 use nalgebra::Isometry3;
 
 /// Outcome of one (label, target) episode.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MotionResult {
     /// Label index in its file.
     pub label: usize,
@@ -21,19 +21,24 @@ pub struct MotionResult {
     /// The object is still held at the end: touched by a hand link and off the table.
     pub success: bool,
     /// Mean position error at the end (m).
+    #[serde(deserialize_with = "crate::io::json::f64_or_nan")]
     pub mpe_m: f64,
     /// Geodesic orientation error at the end (rad).
+    #[serde(deserialize_with = "crate::io::json::f64_or_nan")]
     pub geodesic_rad: f64,
 }
 
 /// Totals over motion results.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MotionTotals {
     /// Fraction held at the end.
+    #[serde(deserialize_with = "crate::io::json::f64_or_nan")]
     pub success: f64,
     /// Mean MPE (m).
+    #[serde(deserialize_with = "crate::io::json::f64_or_nan")]
     pub mpe_m: f64,
     /// Mean geodesic distance (rad).
+    #[serde(deserialize_with = "crate::io::json::f64_or_nan")]
     pub geodesic_rad: f64,
     /// Episodes.
     pub n_episodes: usize,

@@ -1,9 +1,11 @@
 //! File formats that know nothing of hands or grasps: numeric arrays ([`array`]), npz archives
 //! and joblib-pickled array dicts ([`array_file`]), and the safe pickle reader ([`pickle`]) that
-//! both the label loader and the PyTorch policy importer use.
+//! both the label loader and the PyTorch policy importer use; JSON helpers ([`json`]: atomic
+//! writes, fingerprints, NaN as `null`).
 
 pub mod array;
 pub mod array_file;
+pub mod json;
 pub mod pickle;
 
 pub use array::Array;

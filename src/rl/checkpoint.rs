@@ -78,13 +78,7 @@ impl<E> Checkpoint<E> {
 
 /// Writes `value` as JSON to `path` atomically.
 pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    let text = serde_json::to_string(value)?;
-    std::fs::write(&tmp, text)
-        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot rename into place: {e}", path.display()))?;
-    Ok(())
+    crate::io::json::write_atomic(path, serde_json::to_string(value)?.as_bytes())
 }
 
 /// Reads JSON from `path`; errors name the file.

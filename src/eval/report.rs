@@ -1,0 +1,420 @@
+//! Evaluation reports: the JSON that `dgrasp eval` writes for the stability test
+//! ([`GraspReport`]) and for motion ([`MotionReport`]), and the merge of the parts that sharded
+//! evaluations write (`eval --shard I/N`) into exactly the report of the unsharded run: the same
+//! per-label records in the same order, totals recomputed from them in that order, so the
+//! merged file is byte for byte the unsharded one.
+
+use crate::env::config::MotionController;
+use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals, StabilityProtocol};
+use crate::eval::motion::{MotionResult, MotionTotals};
+use crate::rl::checkpoint::PolicySnapshot;
+use crate::shard::Shard;
+use crate::sim::config::SimConfig;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What was evaluated: the policy and label file by name and fingerprint, and the selection.
+/// Merging refuses parts whose sources differ.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReportSource {
+    /// The `--policy` argument (`gt-pd`, `gt-ik` or a path).
+    pub policy: String,
+    /// FNV-1a of the policy's parameters (with the learned ψ's when there is one); absent for
+    /// the baselines.
+    pub policy_fingerprint: Option<String>,
+    /// FNV-1a of the label file's bytes.
+    pub labels_fingerprint: String,
+    /// `--object`, if given.
+    pub object: Option<u32>,
+    /// `--label`, if given.
+    pub label: Option<usize>,
+}
+
+impl ReportSource {
+    /// FNV-1a of a policy's parameters and observation statistics, and of the learned ψ's when
+    /// given (as little-endian bytes).
+    pub fn policy_fingerprint(policy: &PolicySnapshot, wrist: Option<&PolicySnapshot>) -> String {
+        let mut bytes = Vec::new();
+        for p in std::iter::once(policy).chain(wrist) {
+            for x in &p.params {
+                bytes.extend_from_slice(&x.to_le_bytes());
+            }
+            for x in p
+                .normalizer
+                .iter()
+                .flat_map(|n| n.mean.iter().chain(&n.var))
+            {
+                bytes.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        crate::io::json::fnv1a64(&bytes)
+    }
+}
+
+/// The shard a partial report covers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShardPart {
+    /// The shard.
+    #[serde(flatten)]
+    pub shard: Shard,
+    /// Labels in the unsharded selection (the shard's labels are
+    /// [`Shard::select`] of this many).
+    pub selected_labels: usize,
+}
+
+/// The stability-test report (`eval --task grasp --json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct GraspReport {
+    /// The stability-test protocol's name and version
+    /// ([`PROTOCOL`](crate::eval::grasp_test::PROTOCOL)).
+    pub protocol: String,
+    /// Its schedule.
+    pub schedule: StabilityProtocol,
+    /// The simulator settings the episodes ran with (the policy's, with any `--set`).
+    pub sim: SimConfig,
+    /// The label file, as given.
+    pub labels: String,
+    /// Policy and labels by fingerprint, and the selection.
+    pub source: ReportSource,
+    /// The shard, for a partial report.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<ShardPart>,
+    /// Totals over all labels.
+    pub total: GraspTestTotals,
+    /// Totals per object id.
+    pub per_object: BTreeMap<u32, GraspTestTotals>,
+    /// Indices (in the label file) of the labels that held.
+    pub successful_labels: Vec<usize>,
+    /// One record per label, in the order of the label file.
+    pub per_label: Vec<GraspTestResult>,
+}
+
+impl GraspReport {
+    /// The report of `results` (one per label, in selection order).
+    pub fn new(
+        results: Vec<GraspTestResult>,
+        protocol: &str,
+        schedule: StabilityProtocol,
+        sim: SimConfig,
+        labels: &Path,
+        source: ReportSource,
+        shard: Option<ShardPart>,
+    ) -> Self {
+        let mut by_object: BTreeMap<u32, Vec<GraspTestResult>> = BTreeMap::new();
+        for r in &results {
+            by_object.entry(r.object).or_default().push(r.clone());
+        }
+        Self {
+            protocol: protocol.into(),
+            schedule,
+            sim,
+            labels: labels.display().to_string(),
+            source,
+            shard,
+            total: GraspTestTotals::of(&results),
+            per_object: by_object
+                .iter()
+                .map(|(k, v)| (*k, GraspTestTotals::of(v)))
+                .collect(),
+            successful_labels: results
+                .iter()
+                .filter(|r| r.success)
+                .map(|r| r.label)
+                .collect(),
+            per_label: results,
+        }
+    }
+}
+
+/// The motion report (`eval --task motion --json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MotionReport {
+    /// The label file, as given.
+    pub labels: String,
+    /// The motion-target file.
+    pub targets: String,
+    /// Motion targets per label.
+    pub targets_per_label: usize,
+    /// Control steps of the grasp phase.
+    pub grasp_steps: usize,
+    /// Control steps of the motion phase.
+    pub motion_steps: usize,
+    /// Fingers frozen by PD in the motion phase.
+    pub static_grasp: bool,
+    /// What moved the wrist.
+    pub controller: MotionController,
+    /// The simulator settings the episodes ran with.
+    pub sim: SimConfig,
+    /// Policy and labels by fingerprint, and the selection.
+    pub source: ReportSource,
+    /// The shard, for a partial report.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<ShardPart>,
+    /// Totals over all episodes.
+    pub total: MotionTotals,
+    /// Totals per object id.
+    pub per_object: BTreeMap<u32, MotionTotals>,
+    /// One record per (label, target) episode: labels in file order, each label's targets in
+    /// order.
+    pub per_episode: Vec<MotionResult>,
+}
+
+impl MotionReport {
+    /// Replaces the episodes and recomputes the totals from them.
+    pub fn with_episodes(mut self, episodes: Vec<MotionResult>) -> Self {
+        let mut by_object: BTreeMap<u32, Vec<MotionResult>> = BTreeMap::new();
+        for r in &episodes {
+            by_object.entry(r.object).or_default().push(r.clone());
+        }
+        self.total = MotionTotals::of(&episodes);
+        self.per_object = by_object
+            .iter()
+            .map(|(k, v)| (*k, MotionTotals::of(v)))
+            .collect();
+        self.per_episode = episodes;
+        self
+    }
+}
+
+/// A report of either task, as `dgrasp eval --json` wrote it.
+#[derive(Clone, Debug)]
+pub enum EvalReport {
+    /// The stability test.
+    Grasp(GraspReport),
+    /// Motion synthesis.
+    Motion(MotionReport),
+}
+
+impl EvalReport {
+    /// Reads a report written by `eval --json`; errors name the file.
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("{}: not JSON: {e}", path.display()))?;
+        let invalid = |e: serde_json::Error| {
+            anyhow::anyhow!(
+                "{}: not an evaluation report of dgrasp eval: {e}",
+                path.display()
+            )
+        };
+        if value.get("per_label").is_some() {
+            Ok(Self::Grasp(serde_json::from_value(value).map_err(invalid)?))
+        } else if value.get("per_episode").is_some() {
+            Ok(Self::Motion(
+                serde_json::from_value(value).map_err(invalid)?,
+            ))
+        } else {
+            anyhow::bail!(
+                "{}: not an evaluation report of dgrasp eval (neither `per_label` nor `per_episode`)",
+                path.display()
+            )
+        }
+    }
+
+    /// Writes the report as pretty JSON, atomically.
+    pub fn write(&self, path: &Path) -> anyhow::Result<()> {
+        let text = match self {
+            Self::Grasp(r) => serde_json::to_string_pretty(r)?,
+            Self::Motion(r) => serde_json::to_string_pretty(r)?,
+        };
+        crate::io::json::write_atomic(path, (text + "\n").as_bytes())
+    }
+
+    fn shard(&self) -> Option<&ShardPart> {
+        match self {
+            Self::Grasp(r) => r.shard.as_ref(),
+            Self::Motion(r) => r.shard.as_ref(),
+        }
+    }
+
+    /// Everything but the shard and the results, as JSON: what all parts of one evaluation
+    /// share.
+    fn head(&self) -> serde_json::Value {
+        let (value, results) = match self {
+            Self::Grasp(r) => (serde_json::to_value(r), "per_label"),
+            Self::Motion(r) => (serde_json::to_value(r), "per_episode"),
+        };
+        let mut value = value.unwrap_or_default();
+        if let Some(m) = value.as_object_mut() {
+            for key in ["shard", "total", "per_object", "successful_labels", results] {
+                m.remove(key);
+            }
+        }
+        value
+    }
+}
+
+/// Merges the parts of one sharded evaluation (`eval --shard i/N`, each shard once) into the
+/// report the unsharded run writes. Refused: a part without a shard, parts of different tasks,
+/// policies, label files, selections, protocols or settings (the differing key is named), shards
+/// of different splits, a shard given twice, and missing shards (named).
+pub fn merge(parts: &[(PathBuf, EvalReport)]) -> anyhow::Result<EvalReport> {
+    let (first_path, first) = parts
+        .first()
+        .ok_or_else(|| anyhow::anyhow!("merge: no parts given"))?;
+    let head = first.head();
+    let mut shards = Vec::new();
+    for (path, part) in parts {
+        let shard = part.shard().ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: not a shard's part (no `shard`; write parts with eval --shard I/N)",
+                path.display()
+            )
+        })?;
+        if std::mem::discriminant(part) != std::mem::discriminant(first) {
+            anyhow::bail!(
+                "{} and {}: one is a grasp and the other a motion evaluation",
+                first_path.display(),
+                path.display()
+            );
+        }
+        if let Some(key) = first_difference(&head, &part.head()) {
+            anyhow::bail!(
+                "{} and {}: parts of different evaluations (`{key}` differs)",
+                first_path.display(),
+                path.display()
+            );
+        }
+        shards.push((path.as_path(), shard));
+    }
+    let order = check_shards(&shards)?;
+    Ok(match first {
+        EvalReport::Grasp(r) => {
+            let results: Vec<&[GraspTestResult]> = parts
+                .iter()
+                .map(|(_, p)| match p {
+                    EvalReport::Grasp(g) => g.per_label.as_slice(),
+                    EvalReport::Motion(_) => &[],
+                })
+                .collect();
+            let merged = interleave(&shards, &results, &order)?;
+            EvalReport::Grasp(GraspReport::new(
+                merged,
+                &r.protocol,
+                r.schedule,
+                r.sim.clone(),
+                Path::new(&r.labels),
+                r.source.clone(),
+                None,
+            ))
+        }
+        EvalReport::Motion(r) => {
+            let results: Vec<&[MotionResult]> = parts
+                .iter()
+                .map(|(_, p)| match p {
+                    EvalReport::Motion(m) => m.per_episode.as_slice(),
+                    EvalReport::Grasp(_) => &[],
+                })
+                .collect();
+            let merged = interleave(&shards, &results, &order)?;
+            let mut m = r.clone().with_episodes(merged);
+            m.shard = None;
+            EvalReport::Motion(m)
+        }
+    })
+}
+
+/// Checks that the shards are one split (same count, order and selection), each index once and
+/// none missing; returns, for every position of the selection, the part that holds it.
+fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<Vec<usize>> {
+    let (first_path, first) = shards[0];
+    let mut owner: Vec<Option<usize>> = vec![None; first.shard.count];
+    for (k, (path, s)) in shards.iter().enumerate() {
+        anyhow::ensure!(
+            s.shard.count == first.shard.count
+                && s.shard.order == first.shard.order
+                && s.selected_labels == first.selected_labels,
+            "{} is shard {}/{} ({}) of {} labels, {} shard {}/{} ({}) of {}: parts of different splits",
+            path.display(),
+            s.shard.index,
+            s.shard.count,
+            s.shard.order.name(),
+            s.selected_labels,
+            first_path.display(),
+            first.shard.index,
+            first.shard.count,
+            first.shard.order.name(),
+            first.selected_labels
+        );
+        if let Some(j) = owner[s.shard.index] {
+            anyhow::bail!(
+                "{} and {}: both are shard {}/{}",
+                shards[j].0.display(),
+                path.display(),
+                s.shard.index,
+                s.shard.count
+            );
+        }
+        owner[s.shard.index] = Some(k);
+    }
+    let missing: Vec<String> = owner
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| o.is_none())
+        .map(|(i, _)| format!("{i}/{}", first.shard.count))
+        .collect();
+    anyhow::ensure!(
+        missing.is_empty(),
+        "merge: missing shard{} {} of {} (run eval --shard for {}, then merge all the parts)",
+        if missing.len() == 1 { "" } else { "s" },
+        missing.join(", "),
+        first.shard.count,
+        if missing.len() == 1 { "it" } else { "them" }
+    );
+    let mut by_position = vec![0; first.selected_labels];
+    for (k, (_, s)) in shards.iter().enumerate() {
+        for p in s.shard.select(s.selected_labels) {
+            by_position[p] = k;
+        }
+    }
+    Ok(by_position)
+}
+
+/// The parts' records in the unsharded order: position by position of the selection, each
+/// position's records (one per label, or one per target of the label) from the part that holds
+/// it. A part whose record count is not a whole number per label is refused.
+fn interleave<T: Clone>(
+    shards: &[(&Path, &ShardPart)],
+    results: &[&[T]],
+    owner: &[usize],
+) -> anyhow::Result<Vec<T>> {
+    let mut per_label = 0;
+    let mut cursor = vec![0; shards.len()];
+    for (k, (path, s)) in shards.iter().enumerate() {
+        let labels = s.shard.select(s.selected_labels).len();
+        let n = results[k].len();
+        let ok = if labels == 0 {
+            n == 0
+        } else {
+            n % labels == 0 && (per_label == 0 || n / labels == per_label)
+        };
+        anyhow::ensure!(
+            ok,
+            "{}: {n} records for the shard's {labels} labels; expected {} per label",
+            path.display(),
+            per_label.max(1)
+        );
+        if labels > 0 {
+            per_label = n / labels;
+        }
+    }
+    let mut merged = Vec::new();
+    for &k in owner {
+        merged.extend_from_slice(&results[k][cursor[k]..cursor[k] + per_label]);
+        cursor[k] += per_label;
+    }
+    Ok(merged)
+}
+
+/// The first top-level key whose value differs between two JSON objects.
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
+    let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else {
+        return (a != b).then(|| "(whole report)".into());
+    };
+    a.keys()
+        .chain(b.keys())
+        .find(|k| a.get(*k) != b.get(*k))
+        .cloned()
+}
