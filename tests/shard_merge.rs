@@ -146,3 +146,67 @@ fn strided_motion_shards_merge_into_the_unsharded_report() {
         "the merged motion report differs from the unsharded one"
     );
 }
+
+#[test]
+fn sharded_training_gives_each_object_its_run_and_a_rerun_continues_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let zoo = tmp.path().join("zoo");
+    let tiny = [
+        "--envs-per-label",
+        "1",
+        "--set",
+        "task.grasp_steps=6",
+        "--set",
+        "task.trail_steps=6",
+        "--set",
+        "eval_every=1",
+        "--set",
+        "checkpoint_every=1",
+        "--threads",
+        "1",
+    ];
+    let train = |extra: &[&str]| {
+        let mut args: Vec<&str> = vec!["train-grasp"];
+        args.extend(tiny.iter().chain(extra));
+        dgrasp(args)
+    };
+    let zoo_arg = zoo.to_str().unwrap();
+    for i in 0..3 {
+        let shard = format!("{i}/3");
+        let o = train(&["--shard", &shard, "--iterations", "1", "--out", zoo_arg]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for dir in ["101_demo_box", "102_demo_can", "103_demo_block"] {
+        assert!(zoo.join(dir).join("policy.json").exists(), "{dir}");
+    }
+    // The task is requeued with more iterations: it resumes, and ends where one straight run
+    // of two iterations ends.
+    let o = train(&["--shard", "2/3", "--iterations", "2", "--out", zoo_arg]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && err.contains("resuming at iteration 1"),
+        "{err}"
+    );
+    let straight = tmp.path().join("straight");
+    let o = train(&[
+        "--object",
+        "103",
+        "--iterations",
+        "2",
+        "--out",
+        straight.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read(zoo.join("103_demo_block/policy.json")).unwrap(),
+        std::fs::read(straight.join("policy.json")).unwrap(),
+        "the resumed shard's policy differs from the straight run's"
+    );
+    // Settings that differ from the run's are refused, not silently mixed.
+    let o = train(&["--shard", "2/3", "--seed", "9", "--out", zoo_arg]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("`seed` differs"),
+        "{err}"
+    );
+}

@@ -7,7 +7,9 @@ use crate::run::config::TrainConfig;
 use crate::run::metrics::IterationMetrics;
 use crate::run::run_dir::{create_run_dir, default_run_dir, read_run_dir, RunInputs};
 use crate::run::train::{Start, Trainer};
-use std::path::PathBuf;
+use crate::run::zoo::{object_runs, start_or_resume};
+use crate::shard::{Shard, ShardOrder};
+use std::path::{Path, PathBuf};
 
 /// Arguments of `dgrasp train-grasp`.
 #[derive(clap::Args, Debug)]
@@ -50,6 +52,15 @@ pub struct TrainGraspArgs {
     /// fresh. The observation statistics come along when the policy has them.
     #[arg(long)]
     from: Option<PathBuf>,
+    /// Train one shard of the label file's objects, each object its own run in
+    /// `--out ROOT/<id>_<name>/`: `I/N` (0-based I) or `slurm` (the Slurm array task). A run
+    /// directory that already holds a checkpoint is resumed (so a requeued task continues), with
+    /// its settings checked against this command's.
+    #[arg(long)]
+    shard: Option<String>,
+    /// How objects (ascending id) are dealt to shards: `contiguous` blocks or `strided`.
+    #[arg(long, value_enum, default_value_t = ShardOrder::Contiguous)]
+    shard_order: ShardOrder,
 }
 
 /// Runs `dgrasp train-grasp`.
@@ -104,6 +115,19 @@ fn prepare(
         }
         return Ok((dir.clone(), cfg, inputs, Start::Resume));
     }
+    let cfg = fresh_config(args, preset)?;
+    let dir = args.out.clone().unwrap_or_else(default_run_dir);
+    let inputs = RunInputs::new(args.labels.as_deref(), args.object, args.data.as_deref());
+    create_run_dir(&dir, &cfg, &inputs)?;
+    let start = Start::Fresh {
+        from: args.from.clone(),
+    };
+    Ok((dir, cfg, inputs, start))
+}
+
+/// The config of a new run: `--config` or the built-in one, the preset and `--set` overrides,
+/// then `--iterations`, `--envs-per-label` and `--seed`, range-checked.
+fn fresh_config(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<TrainConfig> {
     let sets: Vec<&str> = preset
         .iter()
         .copied()
@@ -120,19 +144,83 @@ fn prepare(
         cfg.seed = s;
     }
     cfg.validate()?;
-    let dir = args.out.clone().unwrap_or_else(default_run_dir);
-    let inputs = RunInputs::new(args.labels.as_deref(), args.object, args.data.as_deref());
-    create_run_dir(&dir, &cfg, &inputs)?;
-    let start = Start::Fresh {
-        from: args.from.clone(),
-    };
-    Ok((dir, cfg, inputs, start))
+    Ok(cfg)
 }
 
 fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result<()> {
+    if let Some(spec) = &args.shard {
+        return train_shard(&args, spec, command, preset);
+    }
     let (dir, cfg, inputs, start) = prepare(&args, preset)?;
     let threads = crate::cli::threads_or_all(args.threads);
-    let mut trainer = Trainer::open(&dir, cfg, &inputs, threads, start)?;
+    train_run(&dir, cfg, &inputs, threads, start, command)
+}
+
+/// `--shard`: the shard's objects one after another, each in its own run directory under
+/// `--out`, resumed where a checkpoint exists.
+fn train_shard(
+    args: &TrainGraspArgs,
+    spec: &str,
+    command: &str,
+    preset: &[&str],
+) -> anyhow::Result<()> {
+    for (flag, given) in [
+        ("--resume", args.resume.is_some()),
+        ("--object", args.object.is_some()),
+    ] {
+        anyhow::ensure!(
+            !given,
+            "--shard trains whole objects in run directories under --out (and resumes them \
+             itself); {flag} cannot be given with it"
+        );
+    }
+    let root = args.out.as_deref().ok_or_else(|| {
+        anyhow::anyhow!(
+            "--shard: give the zoo's root directory with --out (one run per object in it)"
+        )
+    })?;
+    let shard = Shard::parse(spec, args.shard_order, |k| std::env::var(k).ok())?;
+    let cfg = fresh_config(args, preset)?;
+    let labels = args
+        .labels
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(crate::run::labels::DEMO_LABELS));
+    let runs = object_runs(&labels, root, &shard)?;
+    eprintln!(
+        "{command}: shard {}/{} ({}) of the objects of {}: {}",
+        shard.index,
+        shard.count,
+        shard.order.name(),
+        labels.display(),
+        if runs.is_empty() {
+            "none (more shards than objects)".to_string()
+        } else {
+            runs.iter()
+                .map(|r| r.dir.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    );
+    let threads = crate::cli::threads_or_all(args.threads);
+    for run in runs {
+        let inputs = RunInputs::new(Some(&labels), Some(run.object), args.data.as_deref());
+        let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, args.from.clone())?;
+        train_run(&run.dir, cfg, &inputs, threads, start, command)?;
+    }
+    Ok(())
+}
+
+/// Trains the run in `dir` to its configured iterations, printing a progress line each.
+fn train_run(
+    dir: &Path,
+    cfg: TrainConfig,
+    inputs: &RunInputs,
+    threads: usize,
+    start: Start,
+    command: &str,
+) -> anyhow::Result<()> {
+    let resumed = matches!(start, Start::Resume);
+    let mut trainer = Trainer::open(dir, cfg, inputs, threads, start)?;
     let cfg = trainer.config();
     eprintln!(
         "{command}: {} labels × {} = {} envs, {} steps/episode, {threads} threads, run dir {}",
@@ -142,6 +230,9 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         cfg.task.episode_steps(),
         dir.display()
     );
+    if resumed {
+        eprintln!("resuming at iteration {}", trainer.iteration());
+    }
     let progress = Progress::new("iter", cfg.iterations, trainer.iteration());
     while !trainer.done() {
         let m = trainer.iterate()?;

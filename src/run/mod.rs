@@ -1,7 +1,7 @@
 //! The run layer between the command line and the library: run configs and their `--set`
 //! overrides ([`config`]), label selection ([`labels`]), loading trained policies ([`policy`]),
 //! run directories ([`run_dir`]), the training loop ([`train`]) and what it logs ([`metrics`],
-//! [`tensorboard`]). The `cli` commands parse arguments into these and print what they return.
+//! [`tensorboard`]), and zoos of per-object runs ([`zoo`]). The `cli` commands parse arguments into these and print what they return.
 
 pub mod config;
 pub mod labels;
@@ -10,3 +10,4 @@ pub mod policy;
 pub mod run_dir;
 pub mod tensorboard;
 pub mod train;
+pub mod zoo;

@@ -1,0 +1,164 @@
+//! A zoo: one training run per object of a label file, each in `ROOT/<id>_<name>/`, so that the
+//! objects can be trained by separate processes (`train-grasp --shard`, one Slurm array task per
+//! object) and a process that is killed and started again (a requeued array task) continues
+//! every run from its newest checkpoint.
+
+use crate::rl::checkpoint::read_json;
+use crate::run::config::TrainConfig;
+use crate::run::labels::load_labels;
+use crate::run::run_dir::{create_run_dir, RunInputs};
+use crate::run::train::Start;
+use crate::shard::Shard;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One object's run in a zoo.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectRun {
+    /// Object id.
+    pub object: u32,
+    /// The object's catalogue name.
+    pub name: String,
+    /// Its run directory, `ROOT/<id>_<name>`.
+    pub dir: PathBuf,
+}
+
+/// The runs of the objects of `labels` (ascending id) that `shard` takes, under `root`.
+pub fn object_runs(labels: &Path, root: &Path, shard: &Shard) -> anyhow::Result<Vec<ObjectRun>> {
+    let mut objects = BTreeMap::new();
+    for l in load_labels(labels, None)? {
+        objects.entry(l.object.id).or_insert(l.object.name);
+    }
+    let objects: Vec<(u32, String)> = objects.into_iter().collect();
+    Ok(shard
+        .select(objects.len())
+        .into_iter()
+        .map(|k| {
+            let (object, name) = objects[k].clone();
+            ObjectRun {
+                object,
+                dir: root.join(format!("{object}_{name}")),
+                name,
+            }
+        })
+        .collect())
+}
+
+/// How the run in `dir` starts: it resumes when the directory already holds a run with a
+/// checkpoint (its config must then be `cfg`, iterations aside, and its inputs `inputs`'
+/// labels and object), else a fresh run is written there (over a run killed before its first
+/// checkpoint). Returns the config to train with.
+pub fn start_or_resume(
+    dir: &Path,
+    cfg: &TrainConfig,
+    inputs: &RunInputs,
+    from: Option<PathBuf>,
+) -> anyhow::Result<(TrainConfig, Start)> {
+    if has_checkpoint(dir) {
+        let mut old = TrainConfig::read(&dir.join("config.json"))?;
+        let old_inputs: RunInputs = read_json(&dir.join("run.json"))?;
+        anyhow::ensure!(
+            old_inputs.labels == inputs.labels && old_inputs.object == inputs.object,
+            "{}: holds a run of {} (object {:?}), not of {} (object {:?}); give another --out",
+            dir.display(),
+            old_inputs.labels.display(),
+            old_inputs.object,
+            inputs.labels.display(),
+            inputs.object
+        );
+        old.iterations = cfg.iterations;
+        let (a, b) = (serde_json::to_value(&old)?, serde_json::to_value(cfg)?);
+        if a != b {
+            let key = differing_key(&a, &b);
+            anyhow::bail!(
+                "{}: holds a run with other settings (`{key}` differs from this command's); \
+                 resume it with the command that started it, or give another --out",
+                dir.display()
+            );
+        }
+        return Ok((old, Start::Resume));
+    }
+    create_run_dir(dir, cfg, inputs)?;
+    Ok((cfg.clone(), Start::Fresh { from }))
+}
+
+/// Whether the run directory holds a checkpoint file.
+fn has_checkpoint(dir: &Path) -> bool {
+    std::fs::read_dir(dir.join("checkpoints")).is_ok_and(|entries| {
+        entries.filter_map(Result::ok).any(|e| {
+            e.file_name().to_str().is_some_and(|n| {
+                n.ends_with(".json") && (n == "latest.json" || n.starts_with("iter_"))
+            })
+        })
+    })
+}
+
+/// The dotted path of the first leaf where two JSON values differ.
+fn differing_key(a: &serde_json::Value, b: &serde_json::Value) -> String {
+    match (a.as_object(), b.as_object()) {
+        (Some(x), Some(y)) => x
+            .keys()
+            .chain(y.keys())
+            .find(|k| x.get(*k) != y.get(*k))
+            .map(|k| {
+                let below = differing_key(
+                    x.get(k).unwrap_or(&serde_json::Value::Null),
+                    y.get(k).unwrap_or(&serde_json::Value::Null),
+                );
+                if below.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{k}.{below}")
+                }
+            })
+            .unwrap_or_default(),
+        _ => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::labels::DEMO_LABELS;
+    use crate::shard::ShardOrder;
+
+    #[test]
+    fn the_demo_objects_are_dealt_to_shards_with_their_run_directories() {
+        let shard = |index| Shard {
+            index,
+            count: 2,
+            order: ShardOrder::Contiguous,
+        };
+        let root = Path::new("zoo");
+        let first = object_runs(Path::new(DEMO_LABELS), root, &shard(0)).unwrap();
+        let second = object_runs(Path::new(DEMO_LABELS), root, &shard(1)).unwrap();
+        assert_eq!(first.len(), 1);
+        assert_eq!(first[0].object, 101);
+        assert_eq!(first[0].dir, root.join("101_demo_box"));
+        let ids: Vec<u32> = second.iter().map(|r| r.object).collect();
+        assert_eq!(ids, vec![102, 103]);
+    }
+
+    #[test]
+    fn a_run_with_other_settings_is_not_resumed() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("101_demo_box");
+        let cfg = TrainConfig::default();
+        let inputs = RunInputs::new(None, Some(101), None);
+        let (_, start) = start_or_resume(&dir, &cfg, &inputs, None).unwrap();
+        assert!(matches!(start, Start::Fresh { .. }));
+        std::fs::write(dir.join("checkpoints/latest.json"), "{}").unwrap();
+        let mut longer = cfg.clone();
+        longer.iterations += 10;
+        let (resumed, start) = start_or_resume(&dir, &longer, &inputs, None).unwrap();
+        assert!(matches!(start, Start::Resume));
+        assert_eq!(resumed.iterations, longer.iterations);
+        let mut other = cfg.clone();
+        other.seed += 1;
+        let e = start_or_resume(&dir, &other, &inputs, None).unwrap_err();
+        assert!(e.to_string().contains("`seed` differs"), "{e}");
+        let e =
+            start_or_resume(&dir, &cfg, &RunInputs::new(None, Some(102), None), None).unwrap_err();
+        assert!(e.to_string().contains("object Some(101)"), "{e}");
+    }
+}
