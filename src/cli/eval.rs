@@ -13,7 +13,7 @@ use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
 use crate::env::config::MotionController;
 use crate::env::vec_env::VecEnv;
-use crate::eval::grasp_test::{GraspTestTotals, PROTOCOL};
+use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals, PROTOCOL};
 use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
 use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
 use crate::eval::motion::{motion_episodes, MotionTotals};
@@ -23,6 +23,7 @@ use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::run::labels::{load_label_selection, DEMO_LABELS};
 use crate::run::policy::{load_motion_policy, load_policy};
+use crate::run::zoo::zoo_policies;
 use crate::shard::{Shard, ShardOrder};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
@@ -173,13 +174,24 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let gt_ik = a.policy.as_os_str() == "gt-ik";
     let gt_pd = gt_ik || a.policy.as_os_str() == "gt-pd";
-    let (policy, cfg) = if gt_pd {
-        (None, TrainConfig::default())
+    let zoo = if gt_pd {
+        None
     } else {
-        let (p, c) = load_policy(&a.policy)?;
-        (Some(p), c)
+        zoo_policies(&a.policy)?
     };
     let sets: Vec<&str> = a.sets.iter().map(String::as_str).collect();
+    let (policy, cfg) = match &zoo {
+        _ if gt_pd => (None, TrainConfig::default()),
+        // The zoo's first policy's config stands for the run's settings (all must agree).
+        Some(z) => (
+            None,
+            load_policy(z.values().next().expect("a zoo has a policy"))?.1,
+        ),
+        None => {
+            let (p, c) = load_policy(&a.policy)?;
+            (Some(p), c)
+        }
+    };
     let cfg = cfg.with_sets(&sets)?;
     cfg.validate()?;
     let labels_path = a
@@ -212,9 +224,12 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     }
     let source = ReportSource {
         policy: a.policy.display().to_string(),
-        policy_fingerprint: policy
-            .as_ref()
-            .map(|p| ReportSource::policy_fingerprint(p, None)),
+        policy_fingerprint: match &zoo {
+            Some(z) => Some(zoo_fingerprint(z)?),
+            None => policy
+                .as_ref()
+                .map(|p| ReportSource::policy_fingerprint(p, None)),
+        },
         labels_fingerprint: file_fingerprint(&labels_path)?,
         object: a.object,
         label: a.label,
@@ -223,6 +238,11 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();
     if a.task == Task::Motion {
+        anyhow::ensure!(
+            zoo.is_none(),
+            "--task motion evaluates one policy; {} is a zoo (name one object's directory in it)",
+            a.policy.display()
+        );
         let policy = policy.as_ref().ok_or_else(|| {
             anyhow::anyhow!(
                 "--task motion needs a trained policy, not {}",
@@ -280,44 +300,67 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         protocol.test_steps,
         protocol.window
     );
-    let controller = match &policy {
-        Some(p) => Controller::Policy(p),
-        None => Controller::HoldLabel,
+    let groups = match &zoo {
+        Some(z) => zoo_groups(z, &labels, &cfg, &sets)?,
+        None => vec![PolicyGroup {
+            policy,
+            cfg: cfg.clone(),
+            members: (0..labels.len()).collect(),
+        }],
     };
     let mut results = Vec::new();
     let mut records = Vec::new();
     let progress = Progress::new("labels", labels.len(), 0);
     let batch = a.batch.max(1);
-    for first in (0..labels.len()).step_by(batch) {
-        let part = &labels[first..(first + batch).min(labels.len())];
-        let mut venv = batch_env(
-            &model,
-            &cfg,
-            part,
-            data.as_deref(),
-            threads,
-            policy.as_ref(),
-        )?;
-        let (r, rec) = grasp_stability(
-            &mut venv,
-            &controller,
-            &protocol,
-            |i| file_index[first + i],
-            Some(&probe),
-            a.record.is_some(),
-        )?;
-        results.extend(r);
-        records.extend(rec);
-        let ok = results.iter().filter(|r| r.success).count();
-        progress.report(
-            results.len(),
-            &format!("success so far {ok}/{}", results.len()),
+    for group in &groups {
+        let controller = match &group.policy {
+            Some(p) => Controller::Policy(p),
+            None => Controller::HoldLabel,
+        };
+        for chunk in group.members.chunks(batch) {
+            let part: Vec<GraspLabel> = chunk.iter().map(|&k| labels[k].clone()).collect();
+            let mut venv = batch_env(
+                &model,
+                &group.cfg,
+                &part,
+                data.as_deref(),
+                threads,
+                group.policy.as_ref(),
+            )?;
+            let (r, rec) = grasp_stability(
+                &mut venv,
+                &controller,
+                &protocol,
+                |i| file_index[chunk[i]],
+                Some(&probe),
+                a.record.is_some(),
+            )?;
+            results.extend(chunk.iter().copied().zip(r));
+            records.extend(rec);
+            let ok = results.iter().filter(|(_, r)| r.success).count();
+            progress.report(
+                results.len(),
+                &format!("success so far {ok}/{}", results.len()),
+            );
+        }
+    }
+    // Back into the order of the label file (a zoo evaluates object by object).
+    results.sort_by_key(|(k, _)| *k);
+    let results: Vec<GraspTestResult> = results.into_iter().map(|(_, r)| r).collect();
+    let without_policy = match &zoo {
+        Some(z) => objects_without_policy(z, &labels),
+        None => BTreeMap::new(),
+    };
+    for (id, n) in &without_policy {
+        eprintln!(
+            "object {id}: no policy in {} ({n} labels not evaluated)",
+            a.policy.display()
         );
     }
     if let Some(dir) = &a.record {
         write_records(dir, &records)?;
     }
-    let report = GraspReport::new(
+    let mut report = GraspReport::new(
         results,
         PROTOCOL,
         protocol,
@@ -326,11 +369,75 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         source,
         shard,
     );
+    report.objects_without_policy = without_policy;
     print_table(&report);
     if let Some(path) = &a.json {
         write_report(path, EvalReport::Grasp(report))?;
     }
     Ok(())
+}
+
+/// The labels (positions in the evaluated list) one policy acts on, with its config.
+struct PolicyGroup {
+    policy: Option<PolicySnapshot>,
+    cfg: TrainConfig,
+    members: Vec<usize>,
+}
+
+/// A zoo's groups: each object of `labels` that has a policy, with that policy and its config
+/// (with `--set`), which must give the same simulator settings and schedule as `cfg`.
+fn zoo_groups(
+    zoo: &BTreeMap<u32, PathBuf>,
+    labels: &[GraspLabel],
+    cfg: &TrainConfig,
+    sets: &[&str],
+) -> anyhow::Result<Vec<PolicyGroup>> {
+    let mut groups = Vec::new();
+    for (id, dir) in zoo {
+        let members: Vec<usize> = (0..labels.len())
+            .filter(|&k| labels[k].object.id == *id)
+            .collect();
+        if members.is_empty() {
+            continue;
+        }
+        let (policy, own) = load_policy(dir)?;
+        let own = own.with_sets(sets)?;
+        own.validate()?;
+        anyhow::ensure!(
+            own.sim == cfg.sim && own.stability_protocol()? == cfg.stability_protocol()?,
+            "{}: its simulator settings or schedule differ from the zoo's other policies'; \
+             evaluate it on its own",
+            dir.display()
+        );
+        groups.push(PolicyGroup {
+            policy: Some(policy),
+            cfg: own,
+            members,
+        });
+    }
+    Ok(groups)
+}
+
+/// Labels per object of `labels` for which the zoo has no policy.
+fn objects_without_policy(
+    zoo: &BTreeMap<u32, PathBuf>,
+    labels: &[GraspLabel],
+) -> BTreeMap<u32, usize> {
+    let mut missing = BTreeMap::new();
+    for l in labels.iter().filter(|l| !zoo.contains_key(&l.object.id)) {
+        *missing.entry(l.object.id).or_insert(0) += 1;
+    }
+    missing
+}
+
+/// FNV-1a over a zoo's objects and their policies' fingerprints.
+fn zoo_fingerprint(zoo: &BTreeMap<u32, PathBuf>) -> anyhow::Result<String> {
+    let mut text = String::new();
+    for (id, dir) in zoo {
+        let (p, _) = load_policy(dir)?;
+        text += &format!("{id}:{};", ReportSource::policy_fingerprint(&p, None));
+    }
+    Ok(crate::io::json::fnv1a64(text.as_bytes()))
 }
 
 /// FNV-1a of a file's bytes (the label file's identity in reports).
@@ -640,6 +747,9 @@ fn print_table(r: &GraspReport) {
     };
     for (id, t) in &r.per_object {
         row(id.to_string(), t);
+    }
+    for (id, n) in &r.objects_without_policy {
+        println!("{id:>8} {n:>7} {:>9}", "no policy");
     }
     row("total".into(), &r.total);
 }

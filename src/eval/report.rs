@@ -80,6 +80,9 @@ pub struct GraspReport {
     /// The shard, for a partial report.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<ShardPart>,
+    /// Evaluating a zoo: labels per object that has no policy in it (not evaluated).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub objects_without_policy: BTreeMap<u32, usize>,
     /// Totals over all labels.
     pub total: GraspTestTotals,
     /// Totals per object id.
@@ -112,6 +115,7 @@ impl GraspReport {
             labels: labels.display().to_string(),
             source,
             shard,
+            objects_without_policy: BTreeMap::new(),
             total: GraspTestTotals::of(&results),
             per_object: by_object
                 .iter()
@@ -238,7 +242,14 @@ impl EvalReport {
         };
         let mut value = value.unwrap_or_default();
         if let Some(m) = value.as_object_mut() {
-            for key in ["shard", "total", "per_object", "successful_labels", results] {
+            for key in [
+                "shard",
+                "objects_without_policy",
+                "total",
+                "per_object",
+                "successful_labels",
+                results,
+            ] {
                 m.remove(key);
             }
         }
@@ -279,7 +290,7 @@ pub fn merge(parts: &[(PathBuf, EvalReport)]) -> anyhow::Result<EvalReport> {
         }
         shards.push((path.as_path(), shard));
     }
-    let order = check_shards(&shards)?;
+    check_shards(&shards)?;
     Ok(match first {
         EvalReport::Grasp(r) => {
             let results: Vec<&[GraspTestResult]> = parts
@@ -289,8 +300,8 @@ pub fn merge(parts: &[(PathBuf, EvalReport)]) -> anyhow::Result<EvalReport> {
                     EvalReport::Motion(_) => &[],
                 })
                 .collect();
-            let merged = interleave(&shards, &results, &order)?;
-            EvalReport::Grasp(GraspReport::new(
+            let merged = in_label_order(&results, |r| r.label);
+            let mut report = GraspReport::new(
                 merged,
                 &r.protocol,
                 r.schedule,
@@ -298,7 +309,15 @@ pub fn merge(parts: &[(PathBuf, EvalReport)]) -> anyhow::Result<EvalReport> {
                 Path::new(&r.labels),
                 r.source.clone(),
                 None,
-            ))
+            );
+            for (_, p) in parts {
+                if let EvalReport::Grasp(g) = p {
+                    for (id, n) in &g.objects_without_policy {
+                        *report.objects_without_policy.entry(*id).or_insert(0) += n;
+                    }
+                }
+            }
+            EvalReport::Grasp(report)
         }
         EvalReport::Motion(r) => {
             let results: Vec<&[MotionResult]> = parts
@@ -308,7 +327,7 @@ pub fn merge(parts: &[(PathBuf, EvalReport)]) -> anyhow::Result<EvalReport> {
                     EvalReport::Grasp(_) => &[],
                 })
                 .collect();
-            let merged = interleave(&shards, &results, &order)?;
+            let merged = in_label_order(&results, |r| r.label);
             let mut m = r.clone().with_episodes(merged);
             m.shard = None;
             EvalReport::Motion(m)
@@ -317,8 +336,8 @@ pub fn merge(parts: &[(PathBuf, EvalReport)]) -> anyhow::Result<EvalReport> {
 }
 
 /// Checks that the shards are one split (same count, order and selection), each index once and
-/// none missing; returns, for every position of the selection, the part that holds it.
-fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<Vec<usize>> {
+/// none missing.
+fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<()> {
     let (first_path, first) = shards[0];
     let mut owner: Vec<Option<usize>> = vec![None; first.shard.count];
     for (k, (path, s)) in shards.iter().enumerate() {
@@ -363,49 +382,16 @@ fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<Vec<usize>> {
         first.shard.count,
         if missing.len() == 1 { "it" } else { "them" }
     );
-    let mut by_position = vec![0; first.selected_labels];
-    for (k, (_, s)) in shards.iter().enumerate() {
-        for p in s.shard.select(s.selected_labels) {
-            by_position[p] = k;
-        }
-    }
-    Ok(by_position)
+    Ok(())
 }
 
-/// The parts' records in the unsharded order: position by position of the selection, each
-/// position's records (one per label, or one per target of the label) from the part that holds
-/// it. A part whose record count is not a whole number per label is refused.
-fn interleave<T: Clone>(
-    shards: &[(&Path, &ShardPart)],
-    results: &[&[T]],
-    owner: &[usize],
-) -> anyhow::Result<Vec<T>> {
-    let mut per_label = 0;
-    let mut cursor = vec![0; shards.len()];
-    for (k, (path, s)) in shards.iter().enumerate() {
-        let labels = s.shard.select(s.selected_labels).len();
-        let n = results[k].len();
-        let ok = if labels == 0 {
-            n == 0
-        } else {
-            n % labels == 0 && (per_label == 0 || n / labels == per_label)
-        };
-        anyhow::ensure!(
-            ok,
-            "{}: {n} records for the shard's {labels} labels; expected {} per label",
-            path.display(),
-            per_label.max(1)
-        );
-        if labels > 0 {
-            per_label = n / labels;
-        }
-    }
-    let mut merged = Vec::new();
-    for &k in owner {
-        merged.extend_from_slice(&results[k][cursor[k]..cursor[k] + per_label]);
-        cursor[k] += per_label;
-    }
-    Ok(merged)
+/// The parts' records in the unsharded order: the unsharded run lists labels in the order of
+/// the label file (ascending index), each label's targets in order, so a stable sort of all
+/// parts' records by label index restores it.
+fn in_label_order<T: Clone>(results: &[&[T]], label: impl Fn(&T) -> usize) -> Vec<T> {
+    let mut merged: Vec<T> = results.iter().flat_map(|r| r.iter().cloned()).collect();
+    merged.sort_by_key(|r| label(r));
+    merged
 }
 
 /// The first top-level key whose value differs between two JSON objects.

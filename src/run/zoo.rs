@@ -44,6 +44,37 @@ pub fn object_runs(labels: &Path, root: &Path, shard: &Shard) -> anyhow::Result<
         .collect())
 }
 
+/// The policies of a zoo directory by object id: its subdirectories `<id>_<name>/` that hold a
+/// `policy.json`. `None` when `dir` is not a zoo (it holds a `policy.json` itself, is a file, or
+/// has no such subdirectory).
+pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<BTreeMap<u32, PathBuf>>> {
+    if !dir.is_dir() || dir.join("policy.json").exists() {
+        return Ok(None);
+    }
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| anyhow::anyhow!("{}: cannot list: {e}", dir.display()))?;
+    let mut policies = BTreeMap::new();
+    for e in entries.filter_map(Result::ok) {
+        let path = e.path();
+        let id = e
+            .file_name()
+            .to_str()
+            .and_then(|n| n.split_once('_'))
+            .and_then(|(id, _)| id.parse::<u32>().ok());
+        if let (Some(id), true) = (id, path.join("policy.json").exists()) {
+            if let Some(other) = policies.insert(id, path.clone()) {
+                anyhow::bail!(
+                    "{}: two policies for object {id}: {} and {}",
+                    dir.display(),
+                    other.display(),
+                    path.display()
+                );
+            }
+        }
+    }
+    Ok((!policies.is_empty()).then_some(policies))
+}
+
 /// How the run in `dir` starts: it resumes when the directory already holds a run with a
 /// checkpoint (its config must then be `cfg`, iterations aside, and its inputs `inputs`'
 /// labels and object), else a fresh run is written there (over a run killed before its first
@@ -137,6 +168,22 @@ mod tests {
         assert_eq!(first[0].dir, root.join("101_demo_box"));
         let ids: Vec<u32> = second.iter().map(|r| r.object).collect();
         assert_eq!(ids, vec![102, 103]);
+    }
+
+    #[test]
+    fn a_zoo_is_its_object_directories_with_policies() {
+        let tmp = tempfile::tempdir().unwrap();
+        for d in ["4_005_tomato_soup_can", "12_021_bleach_cleanser", "notes"] {
+            std::fs::create_dir_all(tmp.path().join(d)).unwrap();
+            std::fs::write(tmp.path().join(d).join("policy.json"), "{}").unwrap();
+        }
+        std::fs::create_dir_all(tmp.path().join("7_no_policy_yet")).unwrap();
+        let zoo = zoo_policies(tmp.path()).unwrap().unwrap();
+        assert_eq!(zoo.keys().copied().collect::<Vec<_>>(), vec![4, 12]);
+        assert!(zoo_policies(&tmp.path().join("notes")).unwrap().is_none());
+        assert!(zoo_policies(&tmp.path().join("7_no_policy_yet"))
+            .unwrap()
+            .is_none());
     }
 
     #[test]
