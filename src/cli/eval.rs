@@ -7,6 +7,7 @@
 //! `successful_labels`; `per_label`).
 
 use crate::cli::progress::Progress;
+use crate::data::data_dir::resolve_label_file;
 use crate::data::episode::EpisodeRecord;
 use crate::data::labels::GraspLabel;
 use crate::data::mesh::object_spec;
@@ -41,7 +42,9 @@ pub struct EvalArgs {
     /// (holding `policy.json` and `config.json`), or a `policy.json`/checkpoint file inside one.
     #[arg(long)]
     policy: PathBuf,
-    /// Label file (npz or pkl; default: the built-in demo set).
+    /// Label file (npz or pkl), or a label file of the data directory by its short name
+    /// (`dexycb_test_labels`, `contact_opt_test`; `dgrasp data check` lists them); default: the
+    /// built-in demo set.
     #[arg(long)]
     labels: Option<PathBuf>,
     /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
@@ -194,10 +197,11 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     };
     let cfg = cfg.with_sets(&sets)?;
     cfg.validate()?;
-    let labels_path = a
-        .labels
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEMO_LABELS));
+    let data = a.data.clone().or_else(crate::data::default_data_dir);
+    let labels_path = match &a.labels {
+        Some(l) => resolve_label_file(l, data.as_deref())?,
+        None => PathBuf::from(DEMO_LABELS),
+    };
     let (file_index, labels) = load_label_selection(&labels_path, a.object, a.label)?;
     let (shard, positions) = match &a.shard {
         Some(spec) => {
@@ -234,7 +238,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         object: a.object,
         label: a.label,
     };
-    let data = a.data.clone().or_else(crate::data::default_data_dir);
     let threads = crate::cli::threads_or_all(a.threads);
     let model = HandModel::builtin_mano();
     if a.task == Task::Motion {
@@ -255,6 +258,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 policy,
                 cfg: &cfg,
                 labels: &labels,
+                labels_path: &labels_path,
                 file_index: &file_index,
                 positions: &positions,
                 source,
@@ -537,15 +541,15 @@ fn write_report(path: &Path, report: EvalReport) -> anyhow::Result<()> {
 /// The motion targets named by `--targets`.
 fn motion_targets(spec: &str, data: Option<&Path>) -> anyhow::Result<(PathBuf, Vec<MotionTarget>)> {
     let path = match spec {
-        "easy" | "hard" => data
-            .ok_or_else(|| {
+        "easy" | "hard" => {
+            let root = data.ok_or_else(|| {
                 anyhow::anyhow!(
                     "--targets {spec}: needs the data directory (--data DIR or DGRASP_DATA)"
                 )
-            })?
-            .join("labels")
-            .join(format!("motion_eval_dict_{spec}.npz")),
-        file => PathBuf::from(file),
+            })?;
+            resolve_label_file(Path::new(&format!("motion_eval_dict_{spec}")), Some(root))?
+        }
+        file => resolve_label_file(Path::new(file), data)?,
     };
     let targets = load_motion_targets(&path)?;
     anyhow::ensure!(!targets.is_empty(), "{}: no motion targets", path.display());
@@ -559,6 +563,7 @@ struct MotionInputs<'a> {
     policy: &'a PolicySnapshot,
     cfg: &'a TrainConfig,
     labels: &'a [GraspLabel],
+    labels_path: &'a Path,
     file_index: &'a [usize],
     positions: &'a [usize],
     source: ReportSource,
@@ -578,6 +583,7 @@ fn run_motion(
         policy,
         cfg,
         labels,
+        labels_path,
         file_index,
         positions,
         mut source,
@@ -659,10 +665,7 @@ fn run_motion(
         );
     }
     let report = MotionReport {
-        labels: a
-            .labels
-            .as_ref()
-            .map_or(DEMO_LABELS.into(), |p| p.display().to_string()),
+        labels: labels_path.display().to_string(),
         targets: targets_path.display().to_string(),
         targets_per_label: per,
         grasp_steps: cfg.task.grasp_steps + 1,

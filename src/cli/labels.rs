@@ -42,7 +42,8 @@ pub fn run(cmd: LabelsCommand) -> anyhow::Result<()> {
             let hand = HandModel::builtin_mano();
             let mut failed = 0;
             for f in &files {
-                let report = check_label_file(f, data.as_deref(), &hand, &catalogue);
+                let f = crate::data::data_dir::resolve_label_file(f, data.as_deref())?;
+                let report = check_label_file(&f, data.as_deref(), &hand, &catalogue);
                 print_report(&report);
                 failed += usize::from(!report.passed());
             }

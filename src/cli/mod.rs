@@ -1,6 +1,7 @@
 //! The `dgrasp` command line: one subcommand per job.
 
 mod bench;
+mod data;
 mod eval;
 mod hand;
 mod import_policy;
@@ -46,6 +47,9 @@ enum Command {
     /// Hand descriptions: import a URDF, show a description.
     #[command(subcommand)]
     Hand(hand::HandCommand),
+    /// The reference data directory: what it holds and what is missing.
+    #[command(subcommand)]
+    Data(data::DataCommand),
     /// Label files: validate them.
     #[command(subcommand)]
     Labels(labels::LabelsCommand),
@@ -70,6 +74,7 @@ pub fn main() -> ExitCode {
         Command::Plot(a) => view::plot(a),
         Command::ImportPolicy(a) => import_policy::run(a),
         Command::Hand(c) => hand::run(c),
+        Command::Data(c) => data::run(c),
         Command::Labels(c) => labels::run(c),
         Command::SynthLabels(a) => synth_labels::run(a),
         Command::Bench(c) => bench::run(c),

@@ -3,6 +3,7 @@
 //! events) and prints one line per iteration.
 
 use crate::cli::progress::Progress;
+use crate::data::data_dir::resolve_label_file;
 use crate::run::config::TrainConfig;
 use crate::run::metrics::IterationMetrics;
 use crate::run::run_dir::{create_run_dir, default_run_dir, read_run_dir, RunInputs};
@@ -14,7 +15,9 @@ use std::path::{Path, PathBuf};
 /// Arguments of `dgrasp train-grasp`.
 #[derive(clap::Args, Debug)]
 pub struct TrainGraspArgs {
-    /// Label file (npz or pkl; default: the built-in demo set).
+    /// Label file (npz or pkl), or a label file of the data directory by its short name
+    /// (`dexycb_test_labels`, `contact_opt_test`; `dgrasp data check` lists them); default: the
+    /// built-in demo set.
     #[arg(long)]
     labels: Option<PathBuf>,
     /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
@@ -117,12 +120,23 @@ fn prepare(
     }
     let cfg = fresh_config(args, preset)?;
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
-    let inputs = RunInputs::new(args.labels.as_deref(), args.object, args.data.as_deref());
+    let labels = label_file(args)?;
+    let inputs = RunInputs::new(Some(&labels), args.object, args.data.as_deref());
     create_run_dir(&dir, &cfg, &inputs)?;
     let start = Start::Fresh {
         from: args.from.clone(),
     };
     Ok((dir, cfg, inputs, start))
+}
+
+/// The label file of a new run: `--labels` (a path, or a short name looked up in the data
+/// directory), default the built-in demo labels.
+fn label_file(args: &TrainGraspArgs) -> anyhow::Result<PathBuf> {
+    let data = args.data.clone().or_else(crate::data::default_data_dir);
+    match &args.labels {
+        Some(l) => resolve_label_file(l, data.as_deref()),
+        None => Ok(PathBuf::from(crate::run::labels::DEMO_LABELS)),
+    }
 }
 
 /// The config of a new run: `--config` or the built-in one, the preset and `--set` overrides,
@@ -181,10 +195,7 @@ fn train_shard(
     })?;
     let shard = Shard::parse(spec, args.shard_order, |k| std::env::var(k).ok())?;
     let cfg = fresh_config(args, preset)?;
-    let labels = args
-        .labels
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(crate::run::labels::DEMO_LABELS));
+    let labels = label_file(args)?;
     let runs = object_runs(&labels, root, &shard)?;
     eprintln!(
         "{command}: shard {}/{} ({}) of the objects of {}: {}",

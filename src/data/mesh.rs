@@ -371,7 +371,7 @@ pub fn object_spec(
                 file: format!("ycb/{}/{name}", object.name),
                 message: "object needs a mesh but no data directory was given (--data DIR or DGRASP_DATA)".into(),
             })?;
-            let path = dir.join("ycb").join(&object.name).join(name);
+            let path = crate::data::data_dir::object_mesh_dir(dir, &object.name).join(name);
             ObjectGeometry::Shape(mesh_shape(&path, mesh_mode)?)
         }
     };

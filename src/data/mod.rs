@@ -1,5 +1,6 @@
 //! Data the pipeline reads: grasp labels, object catalogue, meshes, motion targets.
 
+pub mod data_dir;
 pub mod episode;
 pub mod grasp_synth;
 pub mod label_check;

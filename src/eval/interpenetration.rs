@@ -497,10 +497,8 @@ fn full_resolution_mesh(
     let Some(dir) = data_dir else {
         return Ok(None);
     };
-    let path = dir
-        .join("ycb")
-        .join(&object.name)
-        .join("textured_meshlab.obj");
+    let path =
+        crate::data::data_dir::object_mesh_dir(dir, &object.name).join("textured_meshlab.obj");
     match object.collision {
         CollisionKind::Mesh | CollisionKind::AlignedMesh => TriMesh::read_obj(&path).map(Some),
         CollisionKind::Cylinder | CollisionKind::Box if path.is_file() => {

@@ -64,7 +64,7 @@ pub struct EpisodeScene {
 }
 
 /// The viewing mesh of a catalogue object: its primitive, or its simulation mesh from
-/// `data_dir/ycb/<name>/` (or the user object's own mesh file).
+/// `data_dir/ycb/<name>/` (or the release's `rsc/meshes_simplified/<name>/`) (or the user object's own mesh file).
 pub fn object_mesh(object: &LabelObject, data_dir: Option<&Path>) -> anyhow::Result<ViewMesh> {
     let d = object.dims;
     Ok(match object.collision {
@@ -73,7 +73,7 @@ pub fn object_mesh(object: &LabelObject, data_dir: Option<&Path>) -> anyhow::Res
         CollisionKind::Mesh | CollisionKind::AlignedMesh => {
             let path = match (&object.mesh, data_dir) {
                 (Some(p), _) => p.clone(),
-                (None, Some(dir)) => dir.join("ycb").join(&object.name).join(
+                (None, Some(dir)) => crate::data::data_dir::object_mesh_dir(dir, &object.name).join(
                     object
                         .collision
                         .mesh_file()
