@@ -1,5 +1,6 @@
 //! `eval --policy ZOO`: a directory of per-object policies (`<id>_<name>/policy.json`) evaluates
-//! each label with its object's policy, and names the objects it has no policy for.
+//! each label with its object's policy, and names the objects it has no policy for; the
+//! contact sheet of a label that held.
 
 mod cli_run;
 use cli_run::dgrasp_ok;
@@ -50,4 +51,27 @@ fn a_zoo_evaluates_each_label_with_its_objects_policy() {
     );
     assert_eq!(by_zoo["objects_without_policy"]["102"], 8);
     assert_eq!(by_zoo["total"]["n_labels"], 16);
+}
+
+#[test]
+fn eval_draws_the_contact_sheet_of_a_label_that_held() {
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("sheet/held.png");
+    let err = dgrasp_ok([
+        "eval".as_ref(),
+        "--threads".as_ref(),
+        "1".as_ref(),
+        "--policy".as_ref(),
+        "assets/pretrained/demo".as_ref(),
+        "--object".as_ref(),
+        "103".as_ref(),
+        "--contact-sheet".as_ref(),
+        png.as_os_str(),
+    ]);
+    assert!(err.contains("held) written to"), "{err}");
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // 3 × 240 by 2 × 180 pixels (the IHDR width and height).
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 720);
+    assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 360);
 }

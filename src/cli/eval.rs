@@ -110,6 +110,10 @@ pub struct EvalArgs {
     /// JSON then holds the shard's labels and a `shard` key; `dgrasp merge` combines the parts.
     #[arg(long)]
     shard: Option<String>,
+    /// Stability test: write the contact sheet (six key frames, `render`'s drawing) of the first
+    /// label that held to this PNG, so the grasp can be seen without a display.
+    #[arg(long)]
+    contact_sheet: Option<PathBuf>,
     /// How labels are dealt to shards: `contiguous` blocks or `strided` (every N-th label).
     #[arg(long, value_enum, default_value_t = ShardOrder::Contiguous)]
     shard_order: ShardOrder,
@@ -170,6 +174,7 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
         sets: Vec::new(),
         shard: None,
         shard_order: ShardOrder::Contiguous,
+        contact_sheet: None,
     })
 }
 
@@ -337,7 +342,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 &protocol,
                 |i| file_index[chunk[i]],
                 Some(&probe),
-                a.record.is_some(),
+                a.record.is_some() || a.contact_sheet.is_some(),
             )?;
             results.extend(chunk.iter().copied().zip(r));
             records.extend(rec);
@@ -363,6 +368,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     }
     if let Some(dir) = &a.record {
         write_records(dir, &records)?;
+    }
+    if let Some(png) = &a.contact_sheet {
+        write_contact_sheet(png, &results, &records, data.as_deref())?;
     }
     let mut report = GraspReport::new(
         results,
@@ -490,6 +498,39 @@ fn write_records(dir: &Path, records: &[EpisodeRecord]) -> anyhow::Result<()> {
         )?;
     }
     eprintln!("recorded {} episodes in {}", records.len(), dir.display());
+    Ok(())
+}
+
+/// Renders the contact sheet of the first label that held (in label order) to `png`; says so
+/// when none held.
+fn write_contact_sheet(
+    png: &Path,
+    results: &[GraspTestResult],
+    records: &[EpisodeRecord],
+    data: Option<&Path>,
+) -> anyhow::Result<()> {
+    let Some(held) = results.iter().find(|r| r.success) else {
+        eprintln!(
+            "no label held: no contact sheet written to {}",
+            png.display()
+        );
+        return Ok(());
+    };
+    let record = records
+        .iter()
+        .find(|r| r.label == held.label)
+        .expect("every evaluated label is recorded");
+    let sheet = crate::view::render::episode_contact_sheet(record, data)?;
+    if let Some(dir) = png.parent().filter(|d| !d.as_os_str().is_empty()) {
+        create_dir(dir)?;
+    }
+    sheet.write_png(png)?;
+    eprintln!(
+        "contact sheet of label {} (object {}, held) written to {}",
+        held.label,
+        held.object,
+        png.display()
+    );
     Ok(())
 }
 

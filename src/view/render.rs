@@ -80,3 +80,21 @@ mod tests {
         assert!(key_frames(0, 3).is_empty());
     }
 }
+
+/// The contact sheet of a recorded episode as the README shows the demo grasp: six key frames,
+/// 240 × 180 pixels each, three per row, the camera 0.45 m from the object's mean position at
+/// azimuth 120° and elevation 25°; object meshes from `data_dir` where needed.
+pub fn episode_contact_sheet(
+    record: &crate::data::episode::EpisodeRecord,
+    data_dir: Option<&std::path::Path>,
+) -> anyhow::Result<Image> {
+    let scene = EpisodeScene::build(
+        record,
+        &crate::sim::hand_model::HandModel::builtin_mano(),
+        &crate::data::objects::Catalogue::builtin(),
+        data_dir,
+    )?;
+    let camera = Camera::orbit(scene.focus(), 0.45, 120f64.to_radians(), 25f64.to_radians());
+    let frames = key_frames(scene.frames, 6);
+    Ok(contact_sheet(&scene, &frames, &camera, 240, 180, 3))
+}
