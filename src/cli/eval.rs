@@ -13,18 +13,17 @@ use crate::data::labels::GraspLabel;
 use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
 use crate::env::config::MotionController;
-use crate::env::vec_env::VecEnv;
 use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals, PROTOCOL};
 use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
 use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
-use crate::eval::motion::{motion_episodes, MotionTotals};
+use crate::eval::motion::{motion_episodes, MotionTotals, MOTION_EVAL_STEPS};
 use crate::eval::report::{EvalReport, GraspReport, MotionReport, ReportSource, ShardPart};
 use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::run::labels::{load_label_selection, DEMO_LABELS};
-use crate::run::policy::{load_motion_policy, load_policy};
-use crate::run::zoo::zoo_policies;
+use crate::run::policy::{eval_env, load_motion_policy, load_policy};
+use crate::run::zoo::{zoo_groups, zoo_policies, PolicyGroup};
 use crate::shard::{Shard, ShardOrder};
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
@@ -82,7 +81,7 @@ pub struct EvalArgs {
     /// (christsa/dgrasp, `env/envs/dgrasp/`) runs 60 + 135 + 50 steps and switches to ψ when
     /// `step > 60`, i.e. 61 grasp steps and 184 ψ steps. The paper's own length is not stated in
     /// the release; this is our reading of its code.
-    #[arg(long, default_value_t = MOTION_STEPS)]
+    #[arg(long, default_value_t = MOTION_EVAL_STEPS)]
     motion_steps: usize,
     /// Motion: freeze the fingers by PD at their pose at the end of the grasp phase ("static
     /// grasp" row of table 3) instead of letting the policy act. A policy trained with
@@ -118,10 +117,6 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value_t = ShardOrder::Contiguous)]
     shard_order: ShardOrder,
 }
-
-/// ψ steps of the reference's motion evaluation (`runner_motion.py:182`: 60 + 135 + 50 steps,
-/// ψ from step 61).
-pub const MOTION_STEPS: usize = 184;
 
 /// The evaluation task.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -166,7 +161,7 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
         task: Task::Grasp,
         targets: "easy".into(),
         targets_per_label: 1,
-        motion_steps: MOTION_STEPS,
+        motion_steps: MOTION_EVAL_STEPS,
         static_grasp: false,
         hand_meshes: None,
         penetration_resolution_mm: 1.0,
@@ -328,7 +323,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         };
         for chunk in group.members.chunks(batch) {
             let part: Vec<GraspLabel> = chunk.iter().map(|&k| labels[k].clone()).collect();
-            let mut venv = batch_env(
+            let mut venv = eval_env(
                 &model,
                 &group.cfg,
                 &part,
@@ -387,47 +382,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         write_report(path, EvalReport::Grasp(report))?;
     }
     Ok(())
-}
-
-/// The labels (positions in the evaluated list) one policy acts on, with its config.
-struct PolicyGroup {
-    policy: Option<PolicySnapshot>,
-    cfg: TrainConfig,
-    members: Vec<usize>,
-}
-
-/// A zoo's groups: each object of `labels` that has a policy, with that policy and its config
-/// (with `--set`), which must give the same simulator settings and schedule as `cfg`.
-fn zoo_groups(
-    zoo: &BTreeMap<u32, PathBuf>,
-    labels: &[GraspLabel],
-    cfg: &TrainConfig,
-    sets: &[&str],
-) -> anyhow::Result<Vec<PolicyGroup>> {
-    let mut groups = Vec::new();
-    for (id, dir) in zoo {
-        let members: Vec<usize> = (0..labels.len())
-            .filter(|&k| labels[k].object.id == *id)
-            .collect();
-        if members.is_empty() {
-            continue;
-        }
-        let (policy, own) = load_policy(dir)?;
-        let own = own.with_sets(sets)?;
-        own.validate()?;
-        anyhow::ensure!(
-            own.sim == cfg.sim && own.stability_protocol()? == cfg.stability_protocol()?,
-            "{}: its simulator settings or schedule differ from the zoo's other policies'; \
-             evaluate it on its own",
-            dir.display()
-        );
-        groups.push(PolicyGroup {
-            policy: Some(policy),
-            cfg: own,
-            members,
-        });
-    }
-    Ok(groups)
 }
 
 /// Labels per object of `labels` for which the zoo has no policy.
@@ -532,38 +486,6 @@ fn write_contact_sheet(
         png.display()
     );
     Ok(())
-}
-
-/// The environments of one evaluation batch: one per label, checked against the policy's
-/// observation length.
-fn batch_env(
-    model: &HandModel,
-    cfg: &TrainConfig,
-    labels: &[GraspLabel],
-    data: Option<&Path>,
-    threads: usize,
-    policy: Option<&PolicySnapshot>,
-) -> anyhow::Result<VecEnv> {
-    let venv = VecEnv::new(
-        model,
-        &cfg.sim,
-        &cfg.task,
-        labels,
-        1,
-        data,
-        mesh_collision(&cfg.mesh_collision)?,
-        threads,
-        cfg.seed,
-    )?;
-    if let Some(p) = policy {
-        anyhow::ensure!(
-            venv.observation_dim() == p.layout.obs_dim,
-            "policy expects {} observations, the task gives {}",
-            p.layout.obs_dim,
-            venv.observation_dim()
-        );
-    }
-    Ok(venv)
 }
 
 /// Creates the recording directory.
@@ -676,7 +598,7 @@ fn run_motion(
                     .isometry()
             })
             .collect();
-        let mut venv = batch_env(&model, cfg, &part, data, threads, Some(policy))?;
+        let mut venv = eval_env(&model, cfg, &part, data, threads, Some(policy))?;
         let (r, records) = motion_episodes(
             &mut venv,
             &controller,

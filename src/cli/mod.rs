@@ -3,6 +3,7 @@
 mod bench;
 mod data;
 mod eval;
+mod generate;
 mod hand;
 mod import_policy;
 mod labels;
@@ -31,6 +32,9 @@ enum Command {
     TrainMotion(train_grasp::TrainGraspArgs),
     /// Evaluate a trained policy with the grasp stability test (success, SimDist, contact ratio).
     Eval(eval::EvalArgs),
+    /// Generate a motion dataset: K targets per label, each run as grasp + ψ and written as a
+    /// sequence (episode npz, GraspXL layout) with an index; resumable, shardable.
+    Generate(generate::GenerateArgs),
     /// Merge the JSON parts of a sharded evaluation (`eval --shard I/N`) into the unsharded
     /// report.
     Merge(merge::MergeArgs),
@@ -67,6 +71,7 @@ pub fn main() -> ExitCode {
         Command::TrainGrasp(a) => train_grasp::run(a),
         Command::TrainMotion(a) => train_grasp::run_motion(a),
         Command::Eval(a) => eval::run(a),
+        Command::Generate(a) => generate::run(a),
         Command::Merge(a) => merge::run(a),
         Command::Rollout(a) => eval::rollout(a),
         Command::Render(a) => view::render(a),

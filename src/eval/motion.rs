@@ -9,6 +9,10 @@ use crate::eval::runner::{new_records, record_step, Controller};
 use crate::rl::checkpoint::PolicySnapshot;
 use nalgebra::Isometry3;
 
+/// ψ steps of the reference's motion evaluation (`runner_motion.py:182`: 60 + 135 + 50 steps,
+/// ψ from step 61).
+pub const MOTION_EVAL_STEPS: usize = 184;
+
 /// Outcome of one (label, target) episode.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MotionResult {

@@ -1,9 +1,10 @@
 //! The run layer between the command line and the library: run configs and their `--set`
 //! overrides ([`config`]), label selection ([`labels`]), loading trained policies ([`policy`]),
 //! run directories ([`run_dir`]), the training loop ([`train`]) and what it logs ([`metrics`],
-//! [`tensorboard`]), and zoos of per-object runs ([`zoo`]). The `cli` commands parse arguments into these and print what they return.
+//! [`tensorboard`]), zoos of per-object runs ([`zoo`]) and generated motion datasets ([`generate`]). The `cli` commands parse arguments into these and print what they return.
 
 pub mod config;
+pub mod generate;
 pub mod labels;
 pub mod metrics;
 pub mod policy;

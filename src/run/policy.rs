@@ -1,8 +1,11 @@
 //! Loading a trained policy: a run or policy directory (its `policy.json` and `config.json`),
 //! or a policy or checkpoint file inside one.
 
+use crate::data::labels::GraspLabel;
+use crate::env::vec_env::VecEnv;
 use crate::rl::checkpoint::{read_json, PolicySnapshot};
-use crate::run::config::TrainConfig;
+use crate::run::config::{mesh_collision, TrainConfig};
+use crate::sim::hand_model::HandModel;
 use std::path::{Path, PathBuf};
 
 /// File in a learned-ψ run dir holding the wrist (motion) policy; its `policy.json` is the
@@ -56,4 +59,36 @@ pub fn load_motion_policy(path: &Path) -> anyhow::Result<PolicySnapshot> {
     p.validate()
         .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
     Ok(p)
+}
+
+/// The environments of one evaluation batch: one per label, with `cfg`'s settings and seed,
+/// checked against the policy's observation length.
+pub fn eval_env(
+    model: &HandModel,
+    cfg: &TrainConfig,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    threads: usize,
+    policy: Option<&PolicySnapshot>,
+) -> anyhow::Result<VecEnv> {
+    let venv = VecEnv::new(
+        model,
+        &cfg.sim,
+        &cfg.task,
+        labels,
+        1,
+        data,
+        mesh_collision(&cfg.mesh_collision)?,
+        threads,
+        cfg.seed,
+    )?;
+    if let Some(p) = policy {
+        anyhow::ensure!(
+            venv.observation_dim() == p.layout.obs_dim,
+            "policy expects {} observations, the task gives {}",
+            p.layout.obs_dim,
+            venv.observation_dim()
+        );
+    }
+    Ok(venv)
 }

@@ -3,9 +3,11 @@
 //! object) and a process that is killed and started again (a requeued array task) continues
 //! every run from its newest checkpoint.
 
-use crate::rl::checkpoint::read_json;
+use crate::data::labels::GraspLabel;
+use crate::rl::checkpoint::{read_json, PolicySnapshot};
 use crate::run::config::TrainConfig;
 use crate::run::labels::load_labels;
+use crate::run::policy::load_policy;
 use crate::run::run_dir::{create_run_dir, RunInputs};
 use crate::run::train::Start;
 use crate::shard::Shard;
@@ -73,6 +75,50 @@ pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<BTreeMap<u32, PathBuf>>
         }
     }
     Ok((!policies.is_empty()).then_some(policies))
+}
+
+/// The labels (positions in the evaluated list) one policy acts on, with its config.
+pub struct PolicyGroup {
+    /// The policy (None: the GT+PD / GT+IK baseline).
+    pub policy: Option<PolicySnapshot>,
+    /// Its config (with `--set`).
+    pub cfg: TrainConfig,
+    /// Positions of its labels in the evaluated list.
+    pub members: Vec<usize>,
+}
+
+/// A zoo's groups: each object of `labels` that has a policy, with that policy and its config
+/// (with `--set`), which must give the same simulator settings and schedule as `cfg`.
+pub fn zoo_groups(
+    zoo: &BTreeMap<u32, PathBuf>,
+    labels: &[GraspLabel],
+    cfg: &TrainConfig,
+    sets: &[&str],
+) -> anyhow::Result<Vec<PolicyGroup>> {
+    let mut groups = Vec::new();
+    for (id, dir) in zoo {
+        let members: Vec<usize> = (0..labels.len())
+            .filter(|&k| labels[k].object.id == *id)
+            .collect();
+        if members.is_empty() {
+            continue;
+        }
+        let (policy, own) = load_policy(dir)?;
+        let own = own.with_sets(sets)?;
+        own.validate()?;
+        anyhow::ensure!(
+            own.sim == cfg.sim && own.stability_protocol()? == cfg.stability_protocol()?,
+            "{}: its simulator settings or schedule differ from the zoo's other policies'; \
+             evaluate it on its own",
+            dir.display()
+        );
+        groups.push(PolicyGroup {
+            policy: Some(policy),
+            cfg: own,
+            members,
+        });
+    }
+    Ok(groups)
 }
 
 /// How the run in `dir` starts: it resumes when the directory already holds a run with a

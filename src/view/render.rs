@@ -69,18 +69,6 @@ pub fn contact_sheet(
     sheet
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn key_frames_span_the_episode() {
-        assert_eq!(key_frames(195, 4), vec![0, 64, 129, 194]);
-        assert_eq!(key_frames(1, 6), vec![0]);
-        assert!(key_frames(0, 3).is_empty());
-    }
-}
-
 /// The contact sheet of a recorded episode as the README shows the demo grasp: six key frames,
 /// 240 × 180 pixels each, three per row, the camera 0.45 m from the object's mean position at
 /// azimuth 120° and elevation 25°; object meshes from `data_dir` where needed.
@@ -97,4 +85,16 @@ pub fn episode_contact_sheet(
     let camera = Camera::orbit(scene.focus(), 0.45, 120f64.to_radians(), 25f64.to_radians());
     let frames = key_frames(scene.frames, 6);
     Ok(contact_sheet(&scene, &frames, &camera, 240, 180, 3))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_frames_span_the_episode() {
+        assert_eq!(key_frames(195, 4), vec![0, 64, 129, 194]);
+        assert_eq!(key_frames(1, 6), vec![0]);
+        assert!(key_frames(0, 3).is_empty());
+    }
 }

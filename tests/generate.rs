@@ -1,0 +1,61 @@
+//! `dgrasp generate`: sequences with an index; shards, then a resumed unsharded run, give the
+//! same dataset as one run; the sequences render.
+
+mod cli_run;
+use cli_run::dgrasp_ok;
+use std::path::Path;
+
+fn generate(out: &Path, extra: &[&str]) -> String {
+    let mut args = vec![
+        "generate",
+        "--policy",
+        "assets/pretrained/demo-motion",
+        "--object",
+        "103",
+        "--per-label",
+        "1",
+        "--seed",
+        "5",
+        "--threads",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    dgrasp_ok(&args)
+}
+
+#[test]
+fn shards_and_a_resumed_run_give_the_dataset_of_one_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let one = tmp.path().join("one");
+    generate(&one, &[]);
+    let index = std::fs::read_to_string(one.join("index.json")).unwrap();
+    let entries: serde_json::Value = serde_json::from_str(&index).unwrap();
+    assert_eq!(entries.as_array().unwrap().len(), 8);
+    assert!(one.join("seq_0016_00.graspxl.npz").exists());
+    let csv = std::fs::read_to_string(one.join("index.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 9);
+
+    let parts = tmp.path().join("parts");
+    generate(&parts, &["--shard", "0/2"]);
+    generate(&parts, &["--shard", "1/2"]);
+    assert!(parts.join("index.shard-1-of-2.json").exists());
+    let err = generate(&parts, &[]);
+    assert!(err.contains("(8 already there)"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(parts.join("index.json")).unwrap(),
+        index,
+        "the sharded, resumed dataset's index differs from one run's"
+    );
+    let sheet = tmp.path().join("png");
+    dgrasp_ok([
+        "render".as_ref(),
+        parts.join("seq_0017_00.npz").as_os_str(),
+        "--out".as_ref(),
+        sheet.as_os_str(),
+        "--every".as_ref(),
+        "0".as_ref(),
+    ]);
+    assert!(sheet.join("contact_sheet.png").exists());
+}
