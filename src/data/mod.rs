@@ -5,6 +5,7 @@ pub mod episode;
 pub mod grasp_synth;
 pub mod label_check;
 pub mod labels;
+pub mod mano_labels;
 pub mod mesh;
 pub mod motion_targets;
 pub mod objects;
