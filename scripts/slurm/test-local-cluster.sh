@@ -10,7 +10,8 @@
 # prints the submit → result seconds of both and stops the daemons it started.
 # Usage: scripts/slurm/test-local-cluster.sh [DGRASP_BINARY]   (default: target/release/dgrasp)
 # Exit 0: passed; 77: Slurm could not be installed here (not root, or no package mirror);
-# anything else: failed.
+# 78: the cluster did not come up on this machine (a daemon did not start, the node stayed
+# down); 1: a job failed or its result differs from the run without Slurm.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 repo="$(pwd)"
@@ -44,6 +45,12 @@ fail() {
   for log in "$work"/*.log; do echo "--- $log"; tail -n 20 "$log"; done >&2
   exit 1
 }
+# The machine cannot run the cluster (not a fault of dgrasp): exit 78 with the daemons' logs.
+no_cluster() {
+  echo "test-local-cluster: no cluster on this machine: $*" >&2
+  for log in "$work"/*.log; do echo "--- $log"; tail -n 20 "$log"; done >&2
+  exit 78
+}
 trap stop EXIT
 
 # munge: its own key, socket and state in the work directory.
@@ -56,7 +63,7 @@ munged --foreground --force --key-file="$work/munge/munge.key" \
   --seed-file="$work/munge/munge.seed" >> "$work/munged.log" 2>&1 &
 pids+=($!)
 for _ in $(seq 50); do [ -S "$work/munge/munge.socket" ] && break; sleep 0.1; done
-[ -S "$work/munge/munge.socket" ] || fail "munged did not start"
+[ -S "$work/munge/munge.socket" ] || no_cluster "munged did not start"
 
 host="$(hostname -s)"
 cpus="$(nproc)"
@@ -99,7 +106,7 @@ for _ in $(seq 100); do
   sinfo -h -o %t 2>/dev/null | grep -qE '^(idle|mix|alloc)' && break
   sleep 0.2
 done
-sinfo -h -o %t 2>/dev/null | grep -qE '^(idle|mix|alloc)' || fail "the node did not come up ($(sinfo -h 2>&1 || true))"
+sinfo -h -o %t 2>/dev/null | grep -qE '^(idle|mix|alloc)' || no_cluster "the node did not come up ($(sinfo -h 2>&1 || true))"
 echo "one-node cluster up on $host ($cpus CPUs), config $SLURM_CONF"
 
 # Seconds (one decimal) between two `date +%s%N` stamps.
