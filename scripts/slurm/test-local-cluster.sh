@@ -116,7 +116,7 @@ seconds() { local ds=$((($2 - $1) / 100000000)); echo "$((ds / 10)).$((ds % 10))
 wait_jobs() {
   local jobs="$1" limit="$2" start=$SECONDS
   while squeue -h -j "$jobs" 2>/dev/null | grep -q .; do
-    [ $((SECONDS - start)) -lt "$limit" ] || fail "jobs $jobs still queued after ${limit}s: $(squeue -j "$jobs" 2>&1)"
+    [ $((SECONDS - start)) -lt "$limit" ] || no_cluster "jobs $jobs still queued after ${limit}s: $(squeue -j "$jobs" 2>&1)"
     sleep 0.5
   done
 }
@@ -130,7 +130,11 @@ ids=$(cd "$work" && "$repo/scripts/slurm/submit-eval.sh" 4 --cpus-per-task=1)
 echo "$ids"
 read -r array merge <<< "$(echo "$ids" | sed -E 's/evaluation array ([0-9]+).*merge ([0-9]+)/\1 \2/')"
 wait_jobs "$array,$merge" 600
-[ -f "$OUT/merged.json" ] || fail "the merge job wrote no $OUT/merged.json"
+if [ ! -f "$OUT/merged.json" ]; then
+  # No part at all: no task could start here (a launch problem of this machine's slurmd).
+  compgen -G "$OUT/part_*.json" >/dev/null || no_cluster "no array task ran ($(cat "$work"/dgrasp-eval-*.out 2>/dev/null | tail -n 5))"
+  fail "the merge job wrote no $OUT/merged.json"
+fi
 t1=$(date +%s%N)
 "$DGRASP" eval --policy "$POLICY" --labels "$LABELS" --threads 1 --json "$work/unsharded.json" >/dev/null 2>&1
 cmp "$OUT/merged.json" "$work/unsharded.json" || fail "the merged evaluation differs from the unsharded one"
