@@ -10,26 +10,20 @@ use crate::cli::progress::Progress;
 use crate::data::data_dir::resolve_label_file;
 use crate::data::episode::EpisodeRecord;
 use crate::data::labels::GraspLabel;
-use crate::data::mesh::object_spec;
 use crate::data::motion_targets::{load_motion_targets, MotionTarget};
 use crate::env::config::MotionController;
-use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals, PROTOCOL};
-use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
-use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
+use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
 use crate::eval::motion::{motion_episodes, MotionTotals, MOTION_EVAL_STEPS};
-use crate::eval::report::{EvalReport, GraspReport, MotionReport, ReportSource, ShardPart};
-use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
+use crate::eval::report::{EvalReport, GraspReport, MotionReport, ReportSource};
+use crate::eval::runner::Controller;
 use crate::rl::checkpoint::PolicySnapshot;
-use crate::run::config::{mesh_collision, TrainConfig};
-use crate::run::labels::{load_label_selection, DEMO_LABELS};
+use crate::run::evaluate::{file_fingerprint, stability_test, Selection, StabilityRequest};
+use crate::run::labels::DEMO_LABELS;
 use crate::run::policy::{eval_env, load_motion_policy, load_policy};
-use crate::run::zoo::{zoo_groups, zoo_policies, PolicyGroup};
+use crate::run::zoo::zoo_policies;
 use crate::shard::{Shard, ShardOrder};
-use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
-use crate::sim::kinematics::Kinematics;
 use nalgebra::Isometry3;
-use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -175,187 +169,45 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
 
 /// Runs `dgrasp eval`.
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
-    let gt_ik = a.policy.as_os_str() == "gt-ik";
-    let gt_pd = gt_ik || a.policy.as_os_str() == "gt-pd";
-    let zoo = if gt_pd {
-        None
-    } else {
-        zoo_policies(&a.policy)?
-    };
-    let sets: Vec<&str> = a.sets.iter().map(String::as_str).collect();
-    let (policy, cfg) = match &zoo {
-        _ if gt_pd => (None, TrainConfig::default()),
-        // The zoo's first policy's config stands for the run's settings (all must agree).
-        Some(z) => (
-            None,
-            load_policy(z.values().next().expect("a zoo has a policy"))?.1,
-        ),
-        None => {
-            let (p, c) = load_policy(&a.policy)?;
-            (Some(p), c)
-        }
-    };
-    let cfg = cfg.with_sets(&sets)?;
-    cfg.validate()?;
     let data = a.data.clone().or_else(crate::data::default_data_dir);
     let labels_path = match &a.labels {
         Some(l) => resolve_label_file(l, data.as_deref())?,
         None => PathBuf::from(DEMO_LABELS),
     };
-    let (file_index, labels) = load_label_selection(&labels_path, a.object, a.label)?;
-    let (shard, positions) = match &a.shard {
-        Some(spec) => {
-            let shard = Shard::parse(spec, a.shard_order, |k| std::env::var(k).ok())?;
-            let part = ShardPart {
-                shard,
-                selected_labels: labels.len(),
-            };
-            (Some(part), shard.select(labels.len()))
-        }
-        None => (None, (0..labels.len()).collect()),
+    let shard = match &a.shard {
+        Some(spec) => Some(Shard::parse(spec, a.shard_order, |k| {
+            std::env::var(k).ok()
+        })?),
+        None => None,
     };
-    let file_index: Vec<usize> = positions.iter().map(|&p| file_index[p]).collect();
-    let mut labels: Vec<GraspLabel> = positions.iter().map(|&p| labels[p].clone()).collect();
-    if let Some(part) = &shard {
-        eprintln!(
-            "shard {}/{} ({}): {} of the {} selected labels",
-            part.shard.index,
-            part.shard.count,
-            part.shard.order.name(),
-            labels.len(),
-            part.selected_labels
-        );
+    if let Some(s) = shard {
+        eprintln!("shard {}/{} ({})", s.index, s.count, s.order.name());
     }
-    let source = ReportSource {
-        policy: a.policy.display().to_string(),
-        policy_fingerprint: match &zoo {
-            Some(z) => Some(zoo_fingerprint(z)?),
-            None => policy
-                .as_ref()
-                .map(|p| ReportSource::policy_fingerprint(p, None)),
-        },
-        labels_fingerprint: file_fingerprint(&labels_path)?,
+    let threads = crate::cli::threads_or_all(a.threads);
+    if a.task == Task::Motion {
+        return run_motion(&a, &labels_path, shard, data.as_deref(), threads);
+    }
+    let request = StabilityRequest {
+        policy: a.policy.clone(),
+        labels: labels_path,
+        data: data.clone(),
         object: a.object,
         label: a.label,
+        sets: a.sets.clone(),
+        threads,
+        batch: a.batch,
+        hand_meshes: a.hand_meshes.clone(),
+        penetration_resolution_mm: a.penetration_resolution_mm,
+        shard,
+        record: a.record.is_some() || a.contact_sheet.is_some(),
     };
-    let threads = crate::cli::threads_or_all(a.threads);
-    let model = HandModel::builtin_mano();
-    if a.task == Task::Motion {
-        anyhow::ensure!(
-            zoo.is_none(),
-            "--task motion evaluates one policy; {} is a zoo (name one object's directory in it)",
-            a.policy.display()
-        );
-        let policy = policy.as_ref().ok_or_else(|| {
-            anyhow::anyhow!(
-                "--task motion needs a trained policy, not {}",
-                a.policy.display()
-            )
-        })?;
-        return run_motion(
-            &a,
-            MotionInputs {
-                policy,
-                cfg: &cfg,
-                labels: &labels,
-                labels_path: &labels_path,
-                file_index: &file_index,
-                positions: &positions,
-                source,
-                shard,
-            },
-            data.as_deref(),
-            threads,
-        );
-    }
-    if gt_ik {
-        labels = correct_labels(&model, &labels, data.as_deref(), &cfg)?;
-    }
-    let h = a.penetration_resolution_mm * 1e-3;
-    // The cost grows as h⁻³: below 0.25 mm one label takes minutes.
-    anyhow::ensure!(
-        (0.25..=20.0).contains(&a.penetration_resolution_mm),
-        "--penetration-resolution-mm: expected 0.25 to 20 millimetres, got {}",
-        a.penetration_resolution_mm
-    );
-    let hand_solids = hand_solids(a.hand_meshes.as_deref(), &model, h)?;
-    let probe = InterpenetrationProbe::new(
-        hand_solids,
-        labels.iter().map(|l| &l.object),
-        data.as_deref(),
-        h,
-    )?;
-    let mut protocol = cfg.stability_protocol()?;
-    if gt_pd {
-        protocol = protocol.with_grasp_steps(GT_PD_SETTLE_STEPS);
-    }
-    eprintln!(
-        "eval ({PROTOCOL}): {} labels of {}, {} {} then test {} steps (window {})",
-        labels.len(),
-        labels_path.display(),
-        if gt_ik {
-            "GT+IK settle"
-        } else if gt_pd {
-            "GT+PD settle"
-        } else {
-            "grasp"
-        },
-        protocol.grasp_steps,
-        protocol.test_steps,
-        protocol.window
-    );
-    let groups = match &zoo {
-        Some(z) => zoo_groups(z, &labels, &cfg, &sets)?,
-        None => vec![PolicyGroup {
-            policy,
-            cfg: cfg.clone(),
-            members: (0..labels.len()).collect(),
-        }],
-    };
-    let mut results = Vec::new();
-    let mut records = Vec::new();
-    let progress = Progress::new("labels", labels.len(), 0);
-    let batch = a.batch.max(1);
-    for group in &groups {
-        let controller = match &group.policy {
-            Some(p) => Controller::Policy(p),
-            None => Controller::HoldLabel,
-        };
-        for chunk in group.members.chunks(batch) {
-            let part: Vec<GraspLabel> = chunk.iter().map(|&k| labels[k].clone()).collect();
-            let mut venv = eval_env(
-                &model,
-                &group.cfg,
-                &part,
-                data.as_deref(),
-                threads,
-                group.policy.as_ref(),
-            )?;
-            let (r, rec) = grasp_stability(
-                &mut venv,
-                &controller,
-                &protocol,
-                |i| file_index[chunk[i]],
-                Some(&probe),
-                a.record.is_some() || a.contact_sheet.is_some(),
-            )?;
-            results.extend(chunk.iter().copied().zip(r));
-            records.extend(rec);
-            let ok = results.iter().filter(|(_, r)| r.success).count();
-            progress.report(
-                results.len(),
-                &format!("success so far {ok}/{}", results.len()),
-            );
-        }
-    }
-    // Back into the order of the label file (a zoo evaluates object by object).
-    results.sort_by_key(|(k, _)| *k);
-    let results: Vec<GraspTestResult> = results.into_iter().map(|(_, r)| r).collect();
-    let without_policy = match &zoo {
-        Some(z) => objects_without_policy(z, &labels),
-        None => BTreeMap::new(),
-    };
-    for (id, n) in &without_policy {
+    let mut progress: Option<Progress> = None;
+    let (report, records) = stability_test(&request, &mut |done, total, held| {
+        progress
+            .get_or_insert_with(|| Progress::new("labels", total, 0))
+            .report(done, &format!("success so far {held}/{done}"));
+    })?;
+    for (id, n) in &report.objects_without_policy {
         eprintln!(
             "object {id}: no policy in {} ({n} labels not evaluated)",
             a.policy.display()
@@ -365,79 +217,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         write_records(dir, &records)?;
     }
     if let Some(png) = &a.contact_sheet {
-        write_contact_sheet(png, &results, &records, data.as_deref())?;
+        write_contact_sheet(png, &report.per_label, &records, data.as_deref())?;
     }
-    let mut report = GraspReport::new(
-        results,
-        PROTOCOL,
-        protocol,
-        cfg.sim.clone(),
-        &labels_path,
-        source,
-        shard,
-    );
-    report.objects_without_policy = without_policy;
     print_table(&report);
     if let Some(path) = &a.json {
         write_report(path, EvalReport::Grasp(report))?;
     }
     Ok(())
-}
-
-/// Labels per object of `labels` for which the zoo has no policy.
-fn objects_without_policy(
-    zoo: &BTreeMap<u32, PathBuf>,
-    labels: &[GraspLabel],
-) -> BTreeMap<u32, usize> {
-    let mut missing = BTreeMap::new();
-    for l in labels.iter().filter(|l| !zoo.contains_key(&l.object.id)) {
-        *missing.entry(l.object.id).or_insert(0) += 1;
-    }
-    missing
-}
-
-/// FNV-1a over a zoo's objects and their policies' fingerprints.
-fn zoo_fingerprint(zoo: &BTreeMap<u32, PathBuf>) -> anyhow::Result<String> {
-    let mut text = String::new();
-    for (id, dir) in zoo {
-        let (p, _) = load_policy(dir)?;
-        text += &format!("{id}:{};", ReportSource::policy_fingerprint(&p, None));
-    }
-    Ok(crate::io::json::fnv1a64(text.as_bytes()))
-}
-
-/// FNV-1a of a file's bytes (the label file's identity in reports).
-fn file_fingerprint(path: &Path) -> anyhow::Result<String> {
-    let bytes =
-        std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
-    Ok(crate::io::json::fnv1a64(&bytes))
-}
-
-/// The hand's solids for the interpenetration measures: the visual meshes of the MANO URDF
-/// `hand_meshes` (checked to be the built-in hand's links), else the collision capsules; voxel
-/// size `h` (m).
-fn hand_solids(
-    hand_meshes: Option<&Path>,
-    model: &HandModel,
-    h: f64,
-) -> anyhow::Result<HandSolids> {
-    Ok(match hand_meshes {
-        Some(urdf) => {
-            let m = crate::sim::urdf::load_urdf(urdf, &crate::sim::urdf::HandAnnotations::mano())?;
-            anyhow::ensure!(
-                m.links.len() == model.links.len()
-                    && m.links
-                        .iter()
-                        .zip(&model.links)
-                        .all(|(x, y)| x.name == y.name),
-                "{}: its links differ from the built-in hand's; expected the MANO mean hand",
-                urdf.display()
-            );
-            let dir = urdf.parent().unwrap_or(Path::new("."));
-            HandSolids::from_model(&m, HandVolumeSource::Visual, dir, h)?
-        }
-        None => HandSolids::from_model(model, HandVolumeSource::Collision, Path::new("."), h)?,
-    })
 }
 
 /// Writes each recorded episode into `dir` as `episode_NNNN.npz` and in GraspXL's layout as
@@ -519,39 +305,45 @@ fn motion_targets(spec: &str, data: Option<&Path>) -> anyhow::Result<(PathBuf, V
     Ok((path, targets))
 }
 
-/// What a motion evaluation runs on: the policy and config, the (shard's) labels with their
-/// indices in the file and positions in the unsharded selection, and the report's source and
-/// shard.
-struct MotionInputs<'a> {
-    policy: &'a PolicySnapshot,
-    cfg: &'a TrainConfig,
-    labels: &'a [GraspLabel],
-    labels_path: &'a Path,
-    file_index: &'a [usize],
-    positions: &'a [usize],
-    source: ReportSource,
-    shard: Option<ShardPart>,
-}
-
 /// `eval --task motion`: every label with its targets, in batches; table and JSON. Label k of
 /// the unsharded selection gets targets k·N … k·N+N−1, so a shard runs exactly its part of the
 /// unsharded episodes.
 fn run_motion(
     a: &EvalArgs,
-    inputs: MotionInputs,
+    labels_path: &Path,
+    shard: Option<Shard>,
     data: Option<&Path>,
     threads: usize,
 ) -> anyhow::Result<()> {
-    let MotionInputs {
-        policy,
-        cfg,
+    anyhow::ensure!(
+        zoo_policies(&a.policy)?.is_none(),
+        "--task motion evaluates one policy; {} is a zoo (name one object's directory in it)",
+        a.policy.display()
+    );
+    anyhow::ensure!(
+        a.policy.as_os_str() != "gt-pd" && a.policy.as_os_str() != "gt-ik",
+        "--task motion needs a trained policy, not {}",
+        a.policy.display()
+    );
+    let (policy, cfg) = load_policy(&a.policy)?;
+    let sets: Vec<&str> = a.sets.iter().map(String::as_str).collect();
+    let cfg = cfg.with_sets(&sets)?;
+    cfg.validate()?;
+    let policy = &policy;
+    let cfg = &cfg;
+    let Selection {
         labels,
-        labels_path,
         file_index,
         positions,
-        mut source,
         shard,
-    } = inputs;
+    } = Selection::of(labels_path, a.object, a.label, shard)?;
+    let mut source = ReportSource {
+        policy: a.policy.display().to_string(),
+        policy_fingerprint: None,
+        labels_fingerprint: file_fingerprint(labels_path)?,
+        object: a.object,
+        label: a.label,
+    };
     let (targets_path, targets) = motion_targets(&a.targets, data)?;
     let static_grasp = a.static_grasp || cfg.task.motion.freeze_fingers;
     let per = a.targets_per_label.max(1);
@@ -661,36 +453,6 @@ fn run_motion(
         write_report(path, EvalReport::Motion(report))?;
     }
     Ok(())
-}
-
-/// The GT+IK correction of every label against its simulation object; prints the residuals.
-fn correct_labels(
-    model: &HandModel,
-    labels: &[GraspLabel],
-    data: Option<&Path>,
-    cfg: &TrainConfig,
-) -> anyhow::Result<Vec<GraspLabel>> {
-    let kin = Kinematics::new(model);
-    let geometry = HandGeometry::new(model);
-    let limits = model.dof_limits();
-    let ik = LabelIkConfig::default();
-    let mode = mesh_collision(&cfg.mesh_collision)?;
-    let corrected: Vec<(GraspLabel, LabelIkOutcome)> = labels
-        .par_iter()
-        .map(|l| {
-            let shape = object_spec(&l.object, data, mode, cfg.sim.object_inertia)?.shape();
-            Ok(correct_label(l, &kin, &geometry, &shape, &limits, &ik))
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let n = corrected.len() as f64;
-    let before = corrected.iter().map(|c| c.1.residual_before).sum::<f64>() / n;
-    let after = corrected.iter().map(|c| c.1.residual_after).sum::<f64>() / n;
-    eprintln!(
-        "GT+IK: mean largest gap/penetration of the constrained contact links {:.2} mm → {:.2} mm",
-        before * 1e3,
-        after * 1e3
-    );
-    Ok(corrected.into_iter().map(|c| c.0).collect())
 }
 
 /// The per-object table of a stability-test report.

@@ -1,9 +1,10 @@
 //! The run layer between the command line and the library: run configs and their `--set`
 //! overrides ([`config`]), label selection ([`labels`]), loading trained policies ([`policy`]),
-//! run directories ([`run_dir`]), the training loop ([`train`]) and what it logs ([`metrics`],
+//! run directories ([`run_dir`]), evaluations ([`evaluate`]), the training loop ([`train`]) and what it logs ([`metrics`],
 //! [`tensorboard`]), zoos of per-object runs ([`zoo`]) and generated motion datasets ([`generate`]). The `cli` commands parse arguments into these and print what they return.
 
 pub mod config;
+pub mod evaluate;
 pub mod generate;
 pub mod labels;
 pub mod metrics;

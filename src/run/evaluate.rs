@@ -1,0 +1,321 @@
+//! Evaluations as the run layer runs them for `eval` and `report`: which labels (the selection,
+//! a shard of it), which policy (one, a zoo, or a baseline) and the stability test over them in
+//! batches, returning the report ([`GraspReport`]) and, when asked, every episode's record.
+
+use crate::data::episode::EpisodeRecord;
+use crate::data::labels::GraspLabel;
+use crate::data::mesh::object_spec;
+use crate::eval::grasp_test::{GraspTestResult, PROTOCOL};
+use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
+use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
+use crate::eval::report::{GraspReport, ReportSource, ShardPart};
+use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
+use crate::run::config::{mesh_collision, TrainConfig};
+use crate::run::labels::load_label_selection;
+use crate::run::policy::{eval_env, load_policy};
+use crate::run::zoo::{zoo_groups, zoo_policies, PolicyGroup};
+use crate::shard::Shard;
+use crate::sim::hand_geometry::HandGeometry;
+use crate::sim::hand_model::HandModel;
+use crate::sim::kinematics::Kinematics;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The labels an evaluation runs: the file's selection (`--object`, `--label`), narrowed to a
+/// shard.
+pub struct Selection {
+    /// The labels, in file order.
+    pub labels: Vec<GraspLabel>,
+    /// Each label's index in the file.
+    pub file_index: Vec<usize>,
+    /// Each label's position in the unsharded selection.
+    pub positions: Vec<usize>,
+    /// The shard, when one was asked for.
+    pub shard: Option<ShardPart>,
+}
+
+impl Selection {
+    /// The labels of `path` (optionally one object's, or one label) and, with `shard`, the
+    /// shard's part of them.
+    pub fn of(
+        path: &Path,
+        object: Option<u32>,
+        label: Option<usize>,
+        shard: Option<Shard>,
+    ) -> anyhow::Result<Self> {
+        let (file_index, labels) = load_label_selection(path, object, label)?;
+        let (part, positions) = match shard {
+            Some(shard) => {
+                let part = ShardPart {
+                    shard,
+                    selected_labels: labels.len(),
+                };
+                (Some(part), shard.select(labels.len()))
+            }
+            None => (None, (0..labels.len()).collect()),
+        };
+        Ok(Self {
+            file_index: positions.iter().map(|&p| file_index[p]).collect(),
+            labels: positions.iter().map(|&p| labels[p].clone()).collect(),
+            positions,
+            shard: part,
+        })
+    }
+}
+
+/// What to evaluate with the stability test, and how.
+#[derive(Clone, Debug)]
+pub struct StabilityRequest {
+    /// `gt-pd`, `gt-ik`, a policy (run or policy directory, or a policy/checkpoint file), or a
+    /// zoo of per-object policies.
+    pub policy: PathBuf,
+    /// The label file (resolved).
+    pub labels: PathBuf,
+    /// The reference data directory.
+    pub data: Option<PathBuf>,
+    /// Only this object's labels.
+    pub object: Option<u32>,
+    /// Only this label (its index in the file).
+    pub label: Option<usize>,
+    /// `--set` overrides of the config (the policy's, or the default one for the baselines).
+    pub sets: Vec<String>,
+    /// Environment threads.
+    pub threads: usize,
+    /// Labels simulated together.
+    pub batch: usize,
+    /// The URDF whose visual meshes measure interpenetration (None: the collision shapes).
+    pub hand_meshes: Option<PathBuf>,
+    /// Interpenetration sampling spacing (mm, 0.25–20).
+    pub penetration_resolution_mm: f64,
+    /// Evaluate one shard of the selection.
+    pub shard: Option<Shard>,
+    /// Keep every episode's record.
+    pub record: bool,
+}
+
+/// Runs the stability test of `req`: the report and, with `req.record`, every episode's record
+/// (in evaluation order). `progress(done, total, held)` is called after every batch.
+pub fn stability_test(
+    req: &StabilityRequest,
+    progress: &mut dyn FnMut(usize, usize, usize),
+) -> anyhow::Result<(GraspReport, Vec<EpisodeRecord>)> {
+    let gt_ik = req.policy.as_os_str() == "gt-ik";
+    let gt_pd = gt_ik || req.policy.as_os_str() == "gt-pd";
+    let zoo = if gt_pd {
+        None
+    } else {
+        zoo_policies(&req.policy)?
+    };
+    let sets: Vec<&str> = req.sets.iter().map(String::as_str).collect();
+    let (policy, cfg) = match &zoo {
+        _ if gt_pd => (None, TrainConfig::default()),
+        // The zoo's first policy's config stands for the run's settings (all must agree).
+        Some(z) => (
+            None,
+            load_policy(z.values().next().expect("a zoo has a policy"))?.1,
+        ),
+        None => {
+            let (p, c) = load_policy(&req.policy)?;
+            (Some(p), c)
+        }
+    };
+    let cfg = cfg.with_sets(&sets)?;
+    cfg.validate()?;
+    let Selection {
+        mut labels,
+        file_index,
+        shard,
+        ..
+    } = Selection::of(&req.labels, req.object, req.label, req.shard)?;
+    let source = ReportSource {
+        policy: req.policy.display().to_string(),
+        policy_fingerprint: match &zoo {
+            Some(z) => Some(zoo_fingerprint(z)?),
+            None => policy
+                .as_ref()
+                .map(|p| ReportSource::policy_fingerprint(p, None)),
+        },
+        labels_fingerprint: file_fingerprint(&req.labels)?,
+        object: req.object,
+        label: req.label,
+    };
+    let data = req.data.as_deref();
+    let model = HandModel::builtin_mano();
+    if gt_ik {
+        labels = correct_labels(&model, &labels, data, &cfg)?;
+    }
+    // The cost grows as h⁻³: below 0.25 mm one label takes minutes.
+    anyhow::ensure!(
+        (0.25..=20.0).contains(&req.penetration_resolution_mm),
+        "--penetration-resolution-mm: expected 0.25 to 20 millimetres, got {}",
+        req.penetration_resolution_mm
+    );
+    let h = req.penetration_resolution_mm * 1e-3;
+    let probe = InterpenetrationProbe::new(
+        hand_solids(req.hand_meshes.as_deref(), &model, h)?,
+        labels.iter().map(|l| &l.object),
+        data,
+        h,
+    )?;
+    let mut protocol = cfg.stability_protocol()?;
+    if gt_pd {
+        protocol = protocol.with_grasp_steps(GT_PD_SETTLE_STEPS);
+    }
+    eprintln!(
+        "eval ({PROTOCOL}): {} labels of {}, {} {} then test {} steps (window {})",
+        labels.len(),
+        req.labels.display(),
+        if gt_ik {
+            "GT+IK settle"
+        } else if gt_pd {
+            "GT+PD settle"
+        } else {
+            "grasp"
+        },
+        protocol.grasp_steps,
+        protocol.test_steps,
+        protocol.window
+    );
+    let groups = match &zoo {
+        Some(z) => zoo_groups(z, &labels, &cfg, &sets)?,
+        None => vec![PolicyGroup {
+            policy,
+            cfg: cfg.clone(),
+            members: (0..labels.len()).collect(),
+        }],
+    };
+    let mut results = Vec::new();
+    let mut records = Vec::new();
+    for group in &groups {
+        let controller = match &group.policy {
+            Some(p) => Controller::Policy(p),
+            None => Controller::HoldLabel,
+        };
+        for chunk in group.members.chunks(req.batch.max(1)) {
+            let part: Vec<GraspLabel> = chunk.iter().map(|&k| labels[k].clone()).collect();
+            let mut venv = eval_env(
+                &model,
+                &group.cfg,
+                &part,
+                data,
+                req.threads,
+                group.policy.as_ref(),
+            )?;
+            let (r, rec) = grasp_stability(
+                &mut venv,
+                &controller,
+                &protocol,
+                |i| file_index[chunk[i]],
+                Some(&probe),
+                req.record,
+            )?;
+            results.extend(chunk.iter().copied().zip(r));
+            records.extend(rec);
+            let held = results.iter().filter(|(_, r)| r.success).count();
+            progress(results.len(), labels.len(), held);
+        }
+    }
+    // Back into the order of the label file (a zoo evaluates object by object).
+    results.sort_by_key(|(k, _)| *k);
+    let results: Vec<GraspTestResult> = results.into_iter().map(|(_, r)| r).collect();
+    let mut report = GraspReport::new(
+        results,
+        PROTOCOL,
+        protocol,
+        cfg.sim.clone(),
+        &req.labels,
+        source,
+        shard,
+    );
+    if let Some(z) = &zoo {
+        report.objects_without_policy = objects_without_policy(z, &labels);
+    }
+    Ok((report, records))
+}
+
+/// Labels per object of `labels` for which the zoo has no policy.
+fn objects_without_policy(
+    zoo: &BTreeMap<u32, PathBuf>,
+    labels: &[GraspLabel],
+) -> BTreeMap<u32, usize> {
+    let mut missing = BTreeMap::new();
+    for l in labels.iter().filter(|l| !zoo.contains_key(&l.object.id)) {
+        *missing.entry(l.object.id).or_insert(0) += 1;
+    }
+    missing
+}
+
+/// FNV-1a over a zoo's objects and their policies' fingerprints.
+fn zoo_fingerprint(zoo: &BTreeMap<u32, PathBuf>) -> anyhow::Result<String> {
+    let mut text = String::new();
+    for (id, dir) in zoo {
+        let (p, _) = load_policy(dir)?;
+        text += &format!("{id}:{};", ReportSource::policy_fingerprint(&p, None));
+    }
+    Ok(crate::io::json::fnv1a64(text.as_bytes()))
+}
+
+/// FNV-1a of a file's bytes (the label file's identity in reports).
+pub fn file_fingerprint(path: &Path) -> anyhow::Result<String> {
+    let bytes =
+        std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    Ok(crate::io::json::fnv1a64(&bytes))
+}
+
+/// The hand's solids for the interpenetration measures: the visual meshes of the MANO URDF
+/// `hand_meshes` (checked to be the built-in hand's links), else the collision capsules; voxel
+/// size `h` (m).
+fn hand_solids(
+    hand_meshes: Option<&Path>,
+    model: &HandModel,
+    h: f64,
+) -> anyhow::Result<HandSolids> {
+    Ok(match hand_meshes {
+        Some(urdf) => {
+            let m = crate::sim::urdf::load_urdf(urdf, &crate::sim::urdf::HandAnnotations::mano())?;
+            anyhow::ensure!(
+                m.links.len() == model.links.len()
+                    && m.links
+                        .iter()
+                        .zip(&model.links)
+                        .all(|(x, y)| x.name == y.name),
+                "{}: its links differ from the built-in hand's; expected the MANO mean hand",
+                urdf.display()
+            );
+            let dir = urdf.parent().unwrap_or(Path::new("."));
+            HandSolids::from_model(&m, HandVolumeSource::Visual, dir, h)?
+        }
+        None => HandSolids::from_model(model, HandVolumeSource::Collision, Path::new("."), h)?,
+    })
+}
+
+/// The GT+IK correction of every label against its simulation object; prints the residuals.
+fn correct_labels(
+    model: &HandModel,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    cfg: &TrainConfig,
+) -> anyhow::Result<Vec<GraspLabel>> {
+    let kin = Kinematics::new(model);
+    let geometry = HandGeometry::new(model);
+    let limits = model.dof_limits();
+    let ik = LabelIkConfig::default();
+    let mode = mesh_collision(&cfg.mesh_collision)?;
+    let corrected: Vec<(GraspLabel, LabelIkOutcome)> = labels
+        .par_iter()
+        .map(|l| {
+            let shape = object_spec(&l.object, data, mode, cfg.sim.object_inertia)?.shape();
+            Ok(correct_label(l, &kin, &geometry, &shape, &limits, &ik))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let n = corrected.len() as f64;
+    let before = corrected.iter().map(|c| c.1.residual_before).sum::<f64>() / n;
+    let after = corrected.iter().map(|c| c.1.residual_after).sum::<f64>() / n;
+    eprintln!(
+        "GT+IK: mean largest gap/penetration of the constrained contact links {:.2} mm → {:.2} mm",
+        before * 1e3,
+        after * 1e3
+    );
+    Ok(corrected.into_iter().map(|c| c.0).collect())
+}
