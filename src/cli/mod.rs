@@ -9,6 +9,7 @@ mod import_policy;
 mod labels;
 mod merge;
 mod progress;
+mod report;
 mod synth_labels;
 mod train_grasp;
 mod view;
@@ -38,6 +39,9 @@ enum Command {
     /// Merge the JSON parts of a sharded evaluation (`eval --shard I/N`) into the unsharded
     /// report.
     Merge(merge::MergeArgs),
+    /// Reports that reproduce the paper's tables (`table1`).
+    #[command(subcommand)]
+    Report(report::ReportCommand),
     /// Run and record one label's stability-test episode (default: the demo policy and labels).
     Rollout(eval::RolloutArgs),
     /// Render a recorded episode to PNG frames and a contact sheet (software, headless).
@@ -73,6 +77,7 @@ pub fn main() -> ExitCode {
         Command::Eval(a) => eval::run(a),
         Command::Generate(a) => generate::run(a),
         Command::Merge(a) => merge::run(a),
+        Command::Report(c) => report::run(c),
         Command::Rollout(a) => eval::rollout(a),
         Command::Render(a) => view::render(a),
         Command::ExportGltf(a) => view::export_gltf(a),

@@ -1,6 +1,6 @@
 //! The run layer between the command line and the library: run configs and their `--set`
 //! overrides ([`config`]), label selection ([`labels`]), loading trained policies ([`policy`]),
-//! run directories ([`run_dir`]), evaluations ([`evaluate`]), the training loop ([`train`]) and what it logs ([`metrics`],
+//! run directories ([`run_dir`]), evaluations ([`evaluate`]) and the paper's Table 1 ([`table1`]), the training loop ([`train`]) and what it logs ([`metrics`],
 //! [`tensorboard`]), zoos of per-object runs ([`zoo`]) and generated motion datasets ([`generate`]). The `cli` commands parse arguments into these and print what they return.
 
 pub mod config;
@@ -10,6 +10,7 @@ pub mod labels;
 pub mod metrics;
 pub mod policy;
 pub mod run_dir;
+pub mod table1;
 pub mod tensorboard;
 pub mod train;
 pub mod zoo;
