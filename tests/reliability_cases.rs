@@ -1,0 +1,211 @@
+//! Every bad input of the reliability issue, as a user would meet it through the binary: each
+//! exits 1 with one `error:` line that names the option, key, file or field. (Resume's
+//! behaviour is in `tests/grasp_task.rs`; the readers' limits also have unit tests beside the
+//! readers; the fuzzing in `tests/fuzz_parsers.rs`.)
+
+mod cli_run;
+use cli_run::{dgrasp, dgrasp_ok};
+use std::path::Path;
+
+/// Runs `dgrasp args`, asserts exit 1 and a single `error:` line containing every `needles`.
+fn refused(args: &[&str], needles: &[&str]) {
+    let o = dgrasp(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "{args:?}: expected one error line:\n{err}");
+    for n in needles {
+        assert!(
+            errors[0].contains(n),
+            "{args:?}: `{n}` not in {:?}",
+            errors[0]
+        );
+    }
+}
+
+#[test]
+fn physics_and_counts_out_of_range_are_refused_before_anything_runs() {
+    fn eval(set: &str) -> Vec<&str> {
+        vec!["eval", "--policy", "gt-pd", "--object", "101", "--set", set]
+    }
+    refused(&eval("sim.dt=-1"), &["sim.dt"]);
+    refused(&eval("sim.dt=0"), &["sim.dt"]);
+    refused(&eval("sim.substeps=0"), &["sim.substeps"]);
+    refused(&eval("sim.friction=-0.5"), &["sim.friction"]);
+    refused(&eval("sim.gains.kp_translation=-1"), &["kp_translation"]);
+    refused(&eval("sim.dtt=0.002"), &["dtt"]);
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r");
+    let o = out.to_str().unwrap();
+    refused(
+        &["train-grasp", "--set", "sim.dt=-1", "--out", o],
+        &["sim.dt"],
+    );
+    refused(
+        &["train-grasp", "--envs-per-label", "0", "--out", o],
+        &["envs_per_label"],
+    );
+    refused(
+        &["train-grasp", "--set", "ppo.minibatches=0", "--out", o],
+        &["ppo.minibatches"],
+    );
+    let cfg = tmp.path().join("nested.json");
+    std::fs::write(&cfg, r#"{"sim": {"dtt": 0.002}}"#).unwrap();
+    refused(
+        &["train-grasp", "--config", cfg.to_str().unwrap(), "--out", o],
+        &["dtt"],
+    );
+    refused(
+        &[
+            "eval",
+            "--policy",
+            "gt-pd",
+            "--object",
+            "101",
+            "--penetration-resolution-mm",
+            "0.001",
+        ],
+        &["--penetration-resolution-mm"],
+    );
+}
+
+#[test]
+fn labels_and_policies_that_cannot_be_simulated_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The demo labels with a negative mass in row 3.
+    let mut f = dgrasp::io::ArrayFile::read(Path::new("assets/labels/demo_labels.npz")).unwrap();
+    f.arrays.get_mut("obj_w_stacked").unwrap().data[3] = -0.2;
+    let bad = tmp.path().join("negative_mass.npz");
+    f.write_npz(&bad, &dgrasp::data::grasp_synth::INT32_FIELDS)
+        .unwrap();
+    let b = bad.to_str().unwrap();
+    refused(
+        &["eval", "--policy", "gt-pd", "--labels", b],
+        &["row 3", "mass"],
+    );
+    refused(
+        &[
+            "train-grasp",
+            "--labels",
+            b,
+            "--out",
+            tmp.path().join("t").to_str().unwrap(),
+        ],
+        &["row 3", "mass"],
+    );
+    // A policy whose parameter vector is shorter than its layout.
+    let short = tmp.path().join("short");
+    std::fs::create_dir_all(&short).unwrap();
+    std::fs::copy(
+        "assets/pretrained/demo/config.json",
+        short.join("config.json"),
+    )
+    .unwrap();
+    let mut p: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string("assets/pretrained/demo/policy.json").unwrap(),
+    )
+    .unwrap();
+    p["params"].as_array_mut().unwrap().truncate(100);
+    std::fs::write(short.join("policy.json"), p.to_string()).unwrap();
+    refused(
+        &["eval", "--policy", short.to_str().unwrap()],
+        &["policy.json"],
+    );
+}
+
+#[test]
+fn crafted_archives_and_pickles_are_refused_not_crashed_on() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A pickle nested 200,000 tuples deep.
+    let mut deep = vec![0x80, 0x02, b')'];
+    deep.extend(std::iter::repeat_n(0x85u8, 200_000));
+    deep.push(b'.');
+    let pkl = tmp.path().join("deep.pkl");
+    std::fs::write(&pkl, deep).unwrap();
+    refused(
+        &[
+            "eval",
+            "--policy",
+            "gt-pd",
+            "--labels",
+            pkl.to_str().unwrap(),
+        ],
+        &["deep.pkl", "nest"],
+    );
+    // An npz whose 150-byte member declares a 10⁵ × 10⁵ float64 array (80 GB).
+    let npz = tmp.path().join("huge.npz");
+    {
+        let mut z = zip::ZipWriter::new(std::fs::File::create(&npz).unwrap());
+        z.start_file("final_qpos.npy", zip::write::FileOptions::default())
+            .unwrap();
+        let header = "{'descr': '<f8', 'fortran_order': False, 'shape': (100000, 100000), }";
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        let pad = 64 - (10 + header.len() + 1) % 64;
+        let len = (header.len() + pad + 1) as u16;
+        bytes.extend(len.to_le_bytes());
+        bytes.extend(header.bytes());
+        bytes.extend(std::iter::repeat_n(b' ', pad));
+        bytes.push(b'\n');
+        bytes.extend([0u8; 64]);
+        std::io::Write::write_all(&mut z, &bytes).unwrap();
+        z.finish().unwrap();
+    }
+    refused(
+        &[
+            "eval",
+            "--policy",
+            "gt-pd",
+            "--labels",
+            npz.to_str().unwrap(),
+        ],
+        &["huge.npz", "final_qpos"],
+    );
+    // A deflate bomb: a member that inflates beyond the 512 MiB limit from half a megabyte.
+    let bomb = tmp.path().join("bomb.npz");
+    {
+        let mut z = zip::ZipWriter::new(std::fs::File::create(&bomb).unwrap());
+        let opts = zip::write::FileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated)
+            .large_file(true);
+        z.start_file("final_qpos.npy", opts).unwrap();
+        let zeros = vec![0u8; 1 << 20];
+        for _ in 0..520 {
+            std::io::Write::write_all(&mut z, &zeros).unwrap();
+        }
+        z.finish().unwrap();
+    }
+    assert!(std::fs::metadata(&bomb).unwrap().len() < 1 << 20);
+    refused(
+        &[
+            "eval",
+            "--policy",
+            "gt-pd",
+            "--labels",
+            bomb.to_str().unwrap(),
+        ],
+        &["bomb.npz"],
+    );
+}
+
+#[test]
+fn render_sizes_beyond_their_bounds_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    dgrasp_ok([
+        "rollout",
+        "--label",
+        "17",
+        "--record",
+        rec.to_str().unwrap(),
+    ]);
+    let png = tmp.path().join("png");
+    let p = png.to_str().unwrap();
+    let r = rec.to_str().unwrap();
+    refused(&["render", r, "--out", p, "--width", "0"], &["--width"]);
+    refused(
+        &[
+            "render", r, "--out", p, "--width", "100000", "--height", "100000",
+        ],
+        &["--width"],
+    );
+}
