@@ -43,8 +43,8 @@ fn real_labels_survive_the_round_trip_through_mano() {
         let path = data.join("labels").join(file);
         let back = round_trip(&path, tmp.path());
         let (a, b) = (
-            load_labels(&path, None).unwrap(),
-            load_labels(&back, None).unwrap(),
+            load_labels(&path, None, None).unwrap(),
+            load_labels(&back, None, None).unwrap(),
         );
         assert_eq!(a.len(), b.len(), "{file}");
         let (mut dq, mut dk) = (0f64, 0f64);
@@ -148,5 +148,101 @@ fn bad_mano_input_is_named() {
         out.as_os_str(),
     ]);
     assert!(warned.contains("warning:"), "{warned}");
-    assert_eq!(load_labels(&out, None).unwrap().len(), 1);
+    assert_eq!(load_labels(&out, None, None).unwrap().len(), 1);
+}
+
+#[test]
+fn grasps_of_a_users_obj_become_labels_that_eval_reads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    // The demo box (object 101) as the user's own mesh: a cuboid OBJ, object 201.
+    let [hx, hy, hz] = [0.03, 0.05, 0.07];
+    let mut obj = String::new();
+    for i in 0..8 {
+        let s = |b: usize| if i >> b & 1 == 1 { 1.0 } else { -1.0 };
+        obj += &format!("v {} {} {}\n", s(0) * hx, s(1) * hy, s(2) * hz);
+    }
+    for f in [
+        [1, 3, 4, 2],
+        [5, 6, 8, 7],
+        [1, 2, 6, 5],
+        [3, 7, 8, 4],
+        [1, 5, 7, 3],
+        [2, 4, 8, 6],
+    ] {
+        obj += &format!(
+            "f {} {} {}\nf {} {} {}\n",
+            f[0], f[1], f[2], f[0], f[2], f[3]
+        );
+    }
+    std::fs::write(d.join("box.obj"), obj).unwrap();
+    std::fs::write(
+        d.join("objects.json"),
+        r#"{"objects": [{"id": 201, "name": "my_box", "mass": 0.1, "collision": "mesh", "dims": [0, 0, 0], "mesh": "box.obj"}]}"#,
+    )
+    .unwrap();
+    let mano = d.join("mano.npz");
+    dgrasp_ok([
+        "labels".as_ref(),
+        "to-mano".as_ref(),
+        "assets/labels/demo_labels.npz".as_ref(),
+        "--out".as_ref(),
+        mano.as_os_str(),
+    ]);
+    let mut f = dgrasp::io::ArrayFile::read(&mano).unwrap();
+    let ids = f.arrays.get_mut("object.id").unwrap();
+    let keep: Vec<usize> = (0..ids.data.len())
+        .filter(|&i| ids.data[i] == 101.0)
+        .collect();
+    for name in f.arrays.keys().cloned().collect::<Vec<_>>() {
+        let a = f.arrays.get_mut(&name).unwrap();
+        let w = a.data.len() / a.shape[0];
+        a.data = keep
+            .iter()
+            .flat_map(|&i| a.data[i * w..i * w + w].to_vec())
+            .collect();
+        a.shape[0] = keep.len();
+    }
+    for x in &mut f.arrays.get_mut("object.id").unwrap().data {
+        *x = 201.0;
+    }
+    f.write_npz(&mano, &[]).unwrap();
+    let labels = d.join("labels.npz");
+    let objects = d.join("objects.json");
+    dgrasp_ok([
+        "labels".as_ref(),
+        "from-mano".as_ref(),
+        mano.as_os_str(),
+        "--flat-hand-mean".as_ref(),
+        "--objects".as_ref(),
+        objects.as_os_str(),
+        "--out".as_ref(),
+        labels.as_os_str(),
+    ]);
+    let json = d.join("eval.json");
+    dgrasp_ok([
+        "eval".as_ref(),
+        "--policy".as_ref(),
+        "gt-pd".as_ref(),
+        "--labels".as_ref(),
+        labels.as_os_str(),
+        "--objects".as_ref(),
+        objects.as_os_str(),
+        "--threads".as_ref(),
+        "1".as_ref(),
+        "--json".as_ref(),
+        json.as_os_str(),
+    ]);
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(r["per_object"]["201"]["n_labels"], 8);
+    // Without the objects file the labels' object is unknown, and said so.
+    let o = dgrasp([
+        "eval".as_ref(),
+        "--policy".as_ref(),
+        "gt-pd".as_ref(),
+        "--labels".as_ref(),
+        labels.as_os_str(),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown object id 201"));
 }

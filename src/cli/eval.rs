@@ -43,6 +43,10 @@ pub struct EvalArgs {
     /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
     #[arg(long)]
     data: Option<PathBuf>,
+    /// A JSON file of extra objects the labels may refer to (`{"objects": [{id, name, mass,
+    /// collision, dims, mesh}]}`, e.g. one's own OBJ meshes; as for `labels check`).
+    #[arg(long)]
+    objects: Option<PathBuf>,
     /// Evaluate the labels of this object id only.
     #[arg(long)]
     object: Option<u32>,
@@ -148,6 +152,7 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
         labels: a.labels,
         data: a.data,
         object: None,
+        objects: None,
         label: Some(a.label),
         json: None,
         threads: Some(1),
@@ -193,6 +198,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         data: data.clone(),
         object: a.object,
         label: a.label,
+        objects: a.objects.clone(),
         sets: a.sets.clone(),
         threads,
         batch: a.batch,
@@ -336,7 +342,7 @@ fn run_motion(
         file_index,
         positions,
         shard,
-    } = Selection::of(labels_path, a.object, a.label, shard)?;
+    } = Selection::of(labels_path, a.object, a.label, shard, a.objects.as_deref())?;
     let mut source = ReportSource {
         policy: a.policy.display().to_string(),
         policy_fingerprint: None,

@@ -35,6 +35,10 @@ pub struct GenerateArgs {
     /// Reference data directory (meshes, `easy`/`hard`; default DGRASP_DATA or ../shared/data).
     #[arg(long)]
     data: Option<PathBuf>,
+    /// A JSON file of extra objects the labels may refer to (`{"objects": [{id, name, mass,
+    /// collision, dims, mesh}]}`, e.g. one's own OBJ meshes; as for `labels check`).
+    #[arg(long)]
+    objects: Option<PathBuf>,
     /// Only this object's labels.
     #[arg(long)]
     object: Option<u32>,
@@ -117,7 +121,8 @@ pub fn run(a: GenerateArgs) -> anyhow::Result<()> {
         Some(l) => resolve_label_file(l, data.as_deref())?,
         None => PathBuf::from(DEMO_LABELS),
     };
-    let (file_index, labels) = load_label_selection(&labels_path, a.object, None)?;
+    let (file_index, labels) =
+        load_label_selection(&labels_path, a.object, None, a.objects.as_deref())?;
     let shard = match &a.shard {
         Some(spec) => Some(Shard::parse(spec, a.shard_order, |k| {
             std::env::var(k).ok()

@@ -56,6 +56,11 @@ pub enum LabelsCommand {
         /// Reference data directory (meshes of mesh objects, for the contacts).
         #[arg(long)]
         data: Option<PathBuf>,
+        /// A JSON file of extra objects `object.id` may name (e.g. one's own OBJ meshes, as for
+        /// `labels check`); `eval` and `train-grasp` then read the labels with the same
+        /// `--objects`.
+        #[arg(long)]
+        objects: Option<PathBuf>,
     },
     /// Labels → MANO parameters in the layout `from-mano` reads (one row per label).
     ToMano {
@@ -104,6 +109,7 @@ pub fn run(cmd: LabelsCommand) -> anyhow::Result<()> {
             object,
             accept_shape,
             data,
+            objects,
         } => {
             let data = data.or_else(crate::data::default_data_dir);
             let hands_mean = match (flat_hand_mean, hands_mean) {
@@ -126,7 +132,7 @@ pub fn run(cmd: LabelsCommand) -> anyhow::Result<()> {
                 &mano,
                 &file.display().to_string(),
                 &opts,
-                &Catalogue::builtin(),
+                &crate::run::labels::catalogue(objects.as_deref())?,
                 data.as_deref(),
             )?;
             for w in &warnings {
@@ -146,7 +152,7 @@ pub fn run(cmd: LabelsCommand) -> anyhow::Result<()> {
         LabelsCommand::ToMano { file, out, data } => {
             let data = data.or_else(crate::data::default_data_dir);
             let file = crate::data::data_dir::resolve_label_file(&file, data.as_deref())?;
-            let labels = crate::run::labels::load_labels(&file, None)?;
+            let labels = crate::run::labels::load_labels(&file, None, None)?;
             labels_to_mano(&labels)
                 .write_npz(&out, &[])
                 .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", out.display()))?;

@@ -23,6 +23,10 @@ pub struct TrainGraspArgs {
     /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
     #[arg(long)]
     data: Option<PathBuf>,
+    /// A JSON file of extra objects the labels may refer to (`{"objects": [{id, name, mass,
+    /// collision, dims, mesh}]}`, e.g. one's own OBJ meshes; as for `labels check`).
+    #[arg(long)]
+    objects: Option<PathBuf>,
     /// Train on the labels of this object id only.
     #[arg(long)]
     object: Option<u32>,
@@ -89,6 +93,7 @@ fn refuse_resume_conflicts(args: &TrainGraspArgs) -> anyhow::Result<()> {
         ("--labels", args.labels.is_some()),
         ("--object", args.object.is_some()),
         ("--data", args.data.is_some()),
+        ("--objects", args.objects.is_some()),
         ("--out", args.out.is_some()),
         ("--from", args.from.is_some()),
     ]
@@ -121,12 +126,19 @@ fn prepare(
     let cfg = fresh_config(args, preset)?;
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let labels = label_file(args)?;
-    let inputs = RunInputs::new(Some(&labels), args.object, args.data.as_deref());
+    let mut inputs = RunInputs::new(Some(&labels), args.object, args.data.as_deref());
+    inputs.objects = args.objects.as_deref().map(absolute);
     create_run_dir(&dir, &cfg, &inputs)?;
     let start = Start::Fresh {
         from: args.from.clone(),
     };
     Ok((dir, cfg, inputs, start))
+}
+
+/// `path` made absolute (run directories record absolute paths so that `--resume` works from
+/// anywhere).
+fn absolute(path: &Path) -> PathBuf {
+    std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf())
 }
 
 /// The label file of a new run: `--labels` (a path, or a short name looked up in the data
@@ -196,7 +208,7 @@ fn train_shard(
     let shard = Shard::parse(spec, args.shard_order, |k| std::env::var(k).ok())?;
     let cfg = fresh_config(args, preset)?;
     let labels = label_file(args)?;
-    let runs = object_runs(&labels, root, &shard)?;
+    let runs = object_runs(&labels, args.objects.as_deref(), root, &shard)?;
     eprintln!(
         "{command}: shard {}/{} ({}) of the objects of {}: {}",
         shard.index,
@@ -214,7 +226,8 @@ fn train_shard(
     );
     let threads = crate::cli::threads_or_all(args.threads);
     for run in runs {
-        let inputs = RunInputs::new(Some(&labels), Some(run.object), args.data.as_deref());
+        let mut inputs = RunInputs::new(Some(&labels), Some(run.object), args.data.as_deref());
+        inputs.objects = args.objects.as_deref().map(absolute);
         let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, args.from.clone())?;
         train_run(&run.dir, cfg, &inputs, threads, start, command)?;
     }

@@ -37,14 +37,15 @@ pub struct Selection {
 
 impl Selection {
     /// The labels of `path` (optionally one object's, or one label) and, with `shard`, the
-    /// shard's part of them.
+    /// shard's part of them; objects also looked up in the user objects file `objects`.
     pub fn of(
         path: &Path,
         object: Option<u32>,
         label: Option<usize>,
         shard: Option<Shard>,
+        objects: Option<&Path>,
     ) -> anyhow::Result<Self> {
-        let (file_index, labels) = load_label_selection(path, object, label)?;
+        let (file_index, labels) = load_label_selection(path, object, label, objects)?;
         let (part, positions) = match shard {
             Some(shard) => {
                 let part = ShardPart {
@@ -78,6 +79,8 @@ pub struct StabilityRequest {
     pub object: Option<u32>,
     /// Only this label (its index in the file).
     pub label: Option<usize>,
+    /// A user objects file the labels' objects are also looked up in.
+    pub objects: Option<PathBuf>,
     /// `--set` overrides of the config (the policy's, or the default one for the baselines).
     pub sets: Vec<String>,
     /// Environment threads.
@@ -127,7 +130,13 @@ pub fn stability_test(
         file_index,
         shard,
         ..
-    } = Selection::of(&req.labels, req.object, req.label, req.shard)?;
+    } = Selection::of(
+        &req.labels,
+        req.object,
+        req.label,
+        req.shard,
+        req.objects.as_deref(),
+    )?;
     let source = ReportSource {
         policy: req.policy.display().to_string(),
         policy_fingerprint: match &zoo {

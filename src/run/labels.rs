@@ -8,17 +8,31 @@ use std::path::Path;
 /// Built-in demo labels (the README's main job trains and evaluates on them).
 pub const DEMO_LABELS: &str = "assets/labels/demo_labels.npz";
 
-/// Loads the labels of a run (optionally one object).
-pub fn load_labels(path: &Path, object: Option<u32>) -> anyhow::Result<Vec<GraspLabel>> {
-    Ok(load_labels_indexed(path, object)?.1)
+/// The object catalogue labels are resolved in: the built-in objects, plus those of a user
+/// objects file (`--objects`, e.g. OBJ meshes of one's own) when given.
+pub fn catalogue(objects: Option<&Path>) -> anyhow::Result<Catalogue> {
+    match objects {
+        Some(f) => Catalogue::builtin().with_user_file(f),
+        None => Ok(Catalogue::builtin()),
+    }
+}
+
+/// Loads the labels of a run (optionally one object), objects resolved in [`catalogue`].
+pub fn load_labels(
+    path: &Path,
+    object: Option<u32>,
+    objects: Option<&Path>,
+) -> anyhow::Result<Vec<GraspLabel>> {
+    Ok(load_labels_indexed(path, object, objects)?.1)
 }
 
 /// As [`load_labels`], with each label's index in the file.
 pub fn load_labels_indexed(
     path: &Path,
     object: Option<u32>,
+    objects: Option<&Path>,
 ) -> anyhow::Result<(Vec<usize>, Vec<GraspLabel>)> {
-    let set = LabelSet::load_with(path, &Catalogue::builtin())?;
+    let set = LabelSet::load_with(path, &catalogue(objects)?)?;
     let (index, labels): (Vec<usize>, Vec<GraspLabel>) = set
         .labels
         .into_iter()
@@ -40,8 +54,9 @@ pub fn load_label_selection(
     path: &Path,
     object: Option<u32>,
     label: Option<usize>,
+    objects: Option<&Path>,
 ) -> anyhow::Result<(Vec<usize>, Vec<GraspLabel>)> {
-    let (mut file_index, mut labels) = load_labels_indexed(path, object)?;
+    let (mut file_index, mut labels) = load_labels_indexed(path, object, objects)?;
     if let Some(want) = label {
         let k = file_index.iter().position(|&i| i == want).ok_or_else(|| {
             anyhow::anyhow!(

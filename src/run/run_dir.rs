@@ -21,6 +21,9 @@ pub struct RunInputs {
     pub object: Option<u32>,
     /// The reference data directory given (else `DGRASP_DATA` or `../shared/data` is used).
     pub data: Option<PathBuf>,
+    /// A user objects file the labels' objects are also looked up in (`--objects`).
+    #[serde(default)]
+    pub objects: Option<PathBuf>,
     /// The command line that started the run.
     pub command: Vec<String>,
 }
@@ -34,6 +37,7 @@ impl RunInputs {
             labels: absolute(labels.unwrap_or(Path::new(DEMO_LABELS))),
             object,
             data: data.map(absolute),
+            objects: None,
             command: std::env::args().collect(),
         }
     }

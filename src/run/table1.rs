@@ -195,6 +195,7 @@ fn split_figures(
         data: Some(req.data.clone()),
         object: req.object,
         label: None,
+        objects: None,
         sets: Vec::new(),
         threads: req.threads,
         batch: 32,

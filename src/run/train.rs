@@ -87,7 +87,7 @@ impl Trainer {
         start: Start,
     ) -> anyhow::Result<Self> {
         let data_dir = inputs.data.clone().or_else(crate::data::default_data_dir);
-        let labels = load_labels(&inputs.labels, inputs.object)?;
+        let labels = load_labels(&inputs.labels, inputs.object, inputs.objects.as_deref())?;
         let mut venv = VecEnv::new(
             &HandModel::builtin_mano(),
             &cfg.sim,

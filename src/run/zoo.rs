@@ -25,10 +25,16 @@ pub struct ObjectRun {
     pub dir: PathBuf,
 }
 
-/// The runs of the objects of `labels` (ascending id) that `shard` takes, under `root`.
-pub fn object_runs(labels: &Path, root: &Path, shard: &Shard) -> anyhow::Result<Vec<ObjectRun>> {
+/// The runs of the objects of `labels` (ascending id; objects also looked up in
+/// `user_objects`) that `shard` takes, under `root`.
+pub fn object_runs(
+    labels: &Path,
+    user_objects: Option<&Path>,
+    root: &Path,
+    shard: &Shard,
+) -> anyhow::Result<Vec<ObjectRun>> {
     let mut objects = BTreeMap::new();
-    for l in load_labels(labels, None)? {
+    for l in load_labels(labels, None, user_objects)? {
         objects.entry(l.object.id).or_insert(l.object.name);
     }
     let objects: Vec<(u32, String)> = objects.into_iter().collect();
@@ -207,8 +213,8 @@ mod tests {
             order: ShardOrder::Contiguous,
         };
         let root = Path::new("zoo");
-        let first = object_runs(Path::new(DEMO_LABELS), root, &shard(0)).unwrap();
-        let second = object_runs(Path::new(DEMO_LABELS), root, &shard(1)).unwrap();
+        let first = object_runs(Path::new(DEMO_LABELS), None, root, &shard(0)).unwrap();
+        let second = object_runs(Path::new(DEMO_LABELS), None, root, &shard(1)).unwrap();
         assert_eq!(first.len(), 1);
         assert_eq!(first[0].object, 101);
         assert_eq!(first[0].dir, root.join("101_demo_box"));
