@@ -1,6 +1,7 @@
 //! `eval --policy ZOO`: a directory of per-object policies (`<id>_<name>/policy.json`) evaluates
 //! each label with its object's policy, and names the objects it has no policy for; the
-//! contact sheet of a label that held.
+//! zoo's sharded evaluation merges into the unsharded one; the contact sheet of a label that
+//! held.
 
 mod cli_run;
 use cli_run::dgrasp_ok;
@@ -51,6 +52,36 @@ fn a_zoo_evaluates_each_label_with_its_objects_policy() {
     );
     assert_eq!(by_zoo["objects_without_policy"]["102"], 8);
     assert_eq!(by_zoo["total"]["n_labels"], 16);
+    // Two shards of the zoo's evaluation merge into the unsharded report.
+    let parts: Vec<std::path::PathBuf> = (0..2)
+        .map(|i| {
+            let part = tmp.path().join(format!("part{i}.json"));
+            dgrasp_ok([
+                "eval".as_ref(),
+                "--threads".as_ref(),
+                "1".as_ref(),
+                "--policy".as_ref(),
+                zoo.as_os_str(),
+                "--shard".as_ref(),
+                format!("{i}/2").as_ref(),
+                "--json".as_ref(),
+                part.as_os_str(),
+            ]);
+            part
+        })
+        .collect();
+    let merged = tmp.path().join("merged.json");
+    dgrasp_ok([
+        "merge".as_ref(),
+        parts[0].as_os_str(),
+        parts[1].as_os_str(),
+        "--json".as_ref(),
+        merged.as_os_str(),
+    ]);
+    assert_eq!(
+        std::fs::read(&merged).unwrap(),
+        std::fs::read(tmp.path().join("zoo.json")).unwrap()
+    );
 }
 
 #[test]
