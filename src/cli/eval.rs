@@ -10,7 +10,7 @@ use crate::cli::progress::Progress;
 use crate::data::data_dir::resolve_label_file;
 use crate::data::episode::EpisodeRecord;
 use crate::data::labels::GraspLabel;
-use crate::data::motion_targets::{load_motion_targets, MotionTarget};
+use crate::data::motion_targets::resolve_motion_targets;
 use crate::env::config::MotionController;
 use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
 use crate::eval::motion::{motion_episodes, MotionTotals, MOTION_EVAL_STEPS};
@@ -293,24 +293,6 @@ fn write_report(path: &Path, report: EvalReport) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The motion targets named by `--targets`.
-fn motion_targets(spec: &str, data: Option<&Path>) -> anyhow::Result<(PathBuf, Vec<MotionTarget>)> {
-    let path = match spec {
-        "easy" | "hard" => {
-            let root = data.ok_or_else(|| {
-                anyhow::anyhow!(
-                    "--targets {spec}: needs the data directory (--data DIR or DGRASP_DATA)"
-                )
-            })?;
-            resolve_label_file(Path::new(&format!("motion_eval_dict_{spec}")), Some(root))?
-        }
-        file => resolve_label_file(Path::new(file), data)?,
-    };
-    let targets = load_motion_targets(&path)?;
-    anyhow::ensure!(!targets.is_empty(), "{}: no motion targets", path.display());
-    Ok((path, targets))
-}
-
 /// `eval --task motion`: every label with its targets, in batches; table and JSON. Label k of
 /// the unsharded selection gets targets k·N … k·N+N−1, so a shard runs exactly its part of the
 /// unsharded episodes.
@@ -350,7 +332,7 @@ fn run_motion(
         object: a.object,
         label: a.label,
     };
-    let (targets_path, targets) = motion_targets(&a.targets, data)?;
+    let (targets_path, targets) = resolve_motion_targets(&a.targets, data)?;
     let static_grasp = a.static_grasp || cfg.task.motion.freeze_fingers;
     let per = a.targets_per_label.max(1);
     // Episodes: (position in `labels`, target index).

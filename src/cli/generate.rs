@@ -6,7 +6,7 @@
 use crate::cli::progress::Progress;
 use crate::data::data_dir::resolve_label_file;
 use crate::data::labels::GraspLabel;
-use crate::data::motion_targets::{load_motion_targets, MotionTarget};
+use crate::data::motion_targets::{resolve_motion_targets, MotionTarget};
 use crate::env::config::{MotionController, MotionPhaseConfig};
 use crate::eval::motion::{motion_episodes, MOTION_EVAL_STEPS};
 use crate::eval::runner::Controller;
@@ -235,23 +235,7 @@ fn goal_space(a: &GenerateArgs, data: Option<&Path>) -> anyhow::Result<GoalSpace
             "--position-min/max and --angle-min/max go with --targets ranges, not {}",
             a.targets
         );
-        let file = match a.targets.as_str() {
-            "easy" | "hard" => {
-                let root = data.ok_or_else(|| {
-                    anyhow::anyhow!(
-                        "--targets {}: needs the data directory (--data DIR or DGRASP_DATA)",
-                        a.targets
-                    )
-                })?;
-                resolve_label_file(
-                    Path::new(&format!("motion_eval_dict_{}", a.targets)),
-                    Some(root),
-                )?
-            }
-            f => resolve_label_file(Path::new(f), data)?,
-        };
-        let list = load_motion_targets(&file)?;
-        anyhow::ensure!(!list.is_empty(), "{}: no motion targets", file.display());
+        let (_, list) = resolve_motion_targets(&a.targets, data)?;
         return Ok(GoalSpace::Listed(list));
     }
     // The defaults are the training motion phase's (the easy ranges).
