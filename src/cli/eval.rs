@@ -7,7 +7,6 @@
 //! `successful_labels`; `per_label`).
 
 use crate::cli::progress::Progress;
-use crate::data::data_dir::resolve_label_file;
 use crate::data::episode::EpisodeRecord;
 use crate::data::labels::GraspLabel;
 use crate::data::motion_targets::resolve_motion_targets;
@@ -18,7 +17,6 @@ use crate::eval::report::{EvalReport, GraspReport, MotionReport, ReportSource};
 use crate::eval::runner::Controller;
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::evaluate::{file_fingerprint, stability_test, Selection, StabilityRequest};
-use crate::run::labels::DEMO_LABELS;
 use crate::run::policy::{eval_env, load_motion_policy, load_policy};
 use crate::run::zoo::zoo_policies;
 use crate::shard::{Shard, ShardOrder};
@@ -175,10 +173,7 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
 /// Runs `dgrasp eval`.
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let data = a.data.clone().or_else(crate::data::default_data_dir);
-    let labels_path = match &a.labels {
-        Some(l) => resolve_label_file(l, data.as_deref())?,
-        None => PathBuf::from(DEMO_LABELS),
-    };
+    let labels_path = crate::run::labels::label_file(a.labels.as_deref(), data.as_deref())?;
     let shard = match &a.shard {
         Some(spec) => Some(Shard::parse(spec, a.shard_order, |k| {
             std::env::var(k).ok()

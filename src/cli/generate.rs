@@ -4,7 +4,6 @@
 //! an index.
 
 use crate::cli::progress::Progress;
-use crate::data::data_dir::resolve_label_file;
 use crate::data::labels::GraspLabel;
 use crate::data::motion_targets::{resolve_motion_targets, MotionTarget};
 use crate::env::config::{MotionController, MotionPhaseConfig};
@@ -15,7 +14,7 @@ use crate::run::config::TrainConfig;
 use crate::run::generate::{
     is_done, read_sequences, sequence_name, write_index, write_sequence, GoalSpace, SequenceEntry,
 };
-use crate::run::labels::{load_label_selection, DEMO_LABELS};
+use crate::run::labels::load_label_selection;
 use crate::run::policy::{eval_env, load_motion_policy, load_policy};
 use crate::run::zoo::{zoo_groups, zoo_policies};
 use crate::shard::{Shard, ShardOrder};
@@ -117,10 +116,7 @@ struct Work {
 pub fn run(a: GenerateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.per_label >= 1, "--per-label: expected at least 1");
     let data = a.data.clone().or_else(crate::data::default_data_dir);
-    let labels_path = match &a.labels {
-        Some(l) => resolve_label_file(l, data.as_deref())?,
-        None => PathBuf::from(DEMO_LABELS),
-    };
+    let labels_path = crate::run::labels::label_file(a.labels.as_deref(), data.as_deref())?;
     let (file_index, labels) =
         load_label_selection(&labels_path, a.object, None, a.objects.as_deref())?;
     let shard = match &a.shard {

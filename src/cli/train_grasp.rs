@@ -3,7 +3,6 @@
 //! events) and prints one line per iteration.
 
 use crate::cli::progress::Progress;
-use crate::data::data_dir::resolve_label_file;
 use crate::run::config::TrainConfig;
 use crate::run::metrics::IterationMetrics;
 use crate::run::run_dir::{create_run_dir, default_run_dir, read_run_dir, RunInputs};
@@ -145,10 +144,7 @@ fn absolute(path: &Path) -> PathBuf {
 /// directory), default the built-in demo labels.
 fn label_file(args: &TrainGraspArgs) -> anyhow::Result<PathBuf> {
     let data = args.data.clone().or_else(crate::data::default_data_dir);
-    match &args.labels {
-        Some(l) => resolve_label_file(l, data.as_deref()),
-        None => Ok(PathBuf::from(crate::run::labels::DEMO_LABELS)),
-    }
+    crate::run::labels::label_file(args.labels.as_deref(), data.as_deref())
 }
 
 /// The config of a new run: `--config` or the built-in one, the preset and `--set` overrides,

@@ -8,6 +8,16 @@ use std::path::Path;
 /// Built-in demo labels (the README's main job trains and evaluates on them).
 pub const DEMO_LABELS: &str = "assets/labels/demo_labels.npz";
 
+/// The label file a `--labels` argument names: a path, or a short name looked up in the data
+/// directory ([`crate::data::data_dir::resolve_label_file`]); the built-in demo labels when none
+/// is given.
+pub fn label_file(arg: Option<&Path>, data: Option<&Path>) -> anyhow::Result<std::path::PathBuf> {
+    match arg {
+        Some(l) => crate::data::data_dir::resolve_label_file(l, data),
+        None => Ok(std::path::PathBuf::from(DEMO_LABELS)),
+    }
+}
+
 /// The object catalogue labels are resolved in: the built-in objects, plus those of a user
 /// objects file (`--objects`, e.g. OBJ meshes of one's own) when given.
 pub fn catalogue(objects: Option<&Path>) -> anyhow::Result<Catalogue> {
