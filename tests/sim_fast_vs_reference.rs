@@ -112,3 +112,33 @@ fn the_fast_articulation_refuses_descriptions_it_cannot_represent() {
     // The reference articulation builds any tree.
     assert!(HandWorld::new(&model, SimConfig::reference()).is_ok());
 }
+
+/// The wrist carries the fingers: under gravity at the training gains (kp 50 N/m) the wrist
+/// sags by what hangs on the z slider over kp, fingers included. A finger mount that did not pass
+/// the fingers' weight on to the palm sags 0.01 mm instead of 16.7 (measured on a driven mount,
+/// `docs/sim-design.md`).
+#[test]
+fn the_wrist_sags_under_the_fingers_weight_as_in_the_reference() {
+    let (_, mut fast, mut reference) = pair();
+    let mut sag = [0.0; 2];
+    for (k, w) in [&mut fast, &mut reference].into_iter().enumerate() {
+        reset_free(w).unwrap();
+        let start = w.keypoints()[0];
+        for _ in 0..100 {
+            w.step_control().unwrap();
+        }
+        sag[k] = start.z - w.keypoints()[0].z;
+    }
+    eprintln!(
+        "fast vs reference: wrist sag after 3 s {:.2} / {:.2} mm",
+        sag[0] * 1e3,
+        sag[1] * 1e3
+    );
+    assert!(sag[1] > 0.005, "the reference wrist sags {} m", sag[1]);
+    assert!(
+        (sag[0] - sag[1]).abs() < 0.15 * sag[1],
+        "sag {} m against the reference's {} m",
+        sag[0],
+        sag[1]
+    );
+}
