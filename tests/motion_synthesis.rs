@@ -271,10 +271,19 @@ fn train_motion_learned_psi_writes_a_wrist_policy_that_eval_uses() {
     let wrist = read(run.join("motion_policy.json"));
     assert_eq!(wrist["layout"]["obs_dim"], 285);
     assert_eq!(wrist["layout"]["act_dim"], 6);
-    let grasp = read(run.join("policy.json"));
-    let demo = read("assets/pretrained/demo/policy.json".into());
+    let params = |p: &str| {
+        let file = std::path::Path::new(p);
+        let policy: dgrasp::rl::checkpoint::PolicySnapshot =
+            dgrasp::rl::checkpoint::read_json(file).unwrap();
+        policy
+            .params
+            .iter()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(
-        grasp["params"], demo["params"],
+        params(run.join("policy.json").to_str().unwrap()),
+        params("assets/pretrained/demo/policy.json"),
         "the grasp policy stays frozen"
     );
     dgrasp_ok(["train-motion", "--resume", run_s, "--iterations", "2"]);

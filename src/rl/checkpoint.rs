@@ -1,6 +1,7 @@
 //! What a training run writes: the policy alone (small, committed for pretrained policies) and
 //! full checkpoints (policy + optimiser + generators, for bit-for-bit resume). JSON, written
-//! atomically (temporary file, then rename).
+//! atomically (temporary file, then rename), with the parameter and moment vectors packed as
+//! base64 ([`crate::io::packed_f32`]; files with plain number arrays still read).
 
 use crate::rl::normalizer::ObsNormalizer;
 use crate::rl::policy::{evaluate, PolicyLayout};
@@ -15,6 +16,7 @@ pub struct PolicySnapshot {
     /// Parameter layout.
     pub layout: PolicyLayout,
     /// Flat parameters (actor, critic, std).
+    #[serde(with = "crate::io::packed_f32")]
     pub params: Vec<f32>,
     /// Observation normaliser (None: raw observations, the reference's default).
     pub normalizer: Option<ObsNormalizer>,

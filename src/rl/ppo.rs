@@ -195,8 +195,10 @@ impl Default for PpoConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdamState {
     /// First moments.
+    #[serde(with = "crate::io::packed_f32")]
     pub m: Vec<f32>,
     /// Second moments.
+    #[serde(with = "crate::io::packed_f32")]
     pub v: Vec<f32>,
     /// Steps taken.
     pub t: u64,
@@ -208,6 +210,7 @@ pub struct LearnerState {
     /// Where the parameters sit.
     pub layout: PolicyLayout,
     /// Flat parameters.
+    #[serde(with = "crate::io::packed_f32")]
     pub params: Vec<f32>,
     /// Adam state.
     pub adam: AdamState,
