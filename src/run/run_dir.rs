@@ -3,6 +3,8 @@
 //! (or [`MOTION_POLICY_FILE`](crate::run::policy::MOTION_POLICY_FILE) for a
 //! learned ψ), `metrics.csv` and `events/` (TensorBoard).
 
+use crate::data::data_dir::resolve_label_file;
+use crate::io::json::fnv1a64;
 use crate::rl::checkpoint::{read_json, write_json_atomic, Checkpoint};
 use crate::rng::Xorshift;
 use crate::run::config::TrainConfig;
@@ -12,7 +14,8 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// What the run dir's `run.json` records about its inputs (paths absolute, so that `--resume`
-/// works from any working directory).
+/// works from any working directory; the label file's fingerprint, so that a run moved to
+/// another machine finds its labels by name in the data directory, [`RunInputs::locate_labels`]).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunInputs {
     /// The label file.
@@ -26,6 +29,10 @@ pub struct RunInputs {
     pub objects: Option<PathBuf>,
     /// The command line that started the run.
     pub command: Vec<String>,
+    /// FNV-1a fingerprint of the label file's bytes when the run started (absent in runs
+    /// written before it was recorded).
+    #[serde(default)]
+    pub labels_fingerprint: Option<String>,
 }
 
 impl RunInputs {
@@ -33,13 +40,59 @@ impl RunInputs {
     /// absolute, and this process's command line.
     pub fn new(labels: Option<&Path>, object: Option<u32>, data: Option<&Path>) -> Self {
         let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+        let labels = absolute(labels.unwrap_or(Path::new(DEMO_LABELS)));
         Self {
-            labels: absolute(labels.unwrap_or(Path::new(DEMO_LABELS))),
+            labels_fingerprint: std::fs::read(&labels).ok().map(|b| fnv1a64(&b)),
+            labels,
             object,
             data: data.map(absolute),
             objects: None,
             command: std::env::args().collect(),
         }
+    }
+
+    /// Whether `other` trains on the same label file: the same path, or (a run moved to another
+    /// machine) files of the same fingerprint.
+    pub fn same_labels(&self, other: &RunInputs) -> bool {
+        self.labels == other.labels
+            || matches!(
+                (&self.labels_fingerprint, &other.labels_fingerprint),
+                (Some(a), Some(b)) if a == b
+            )
+    }
+
+    /// Points `labels` at the run's label file on this machine: the recorded path when it
+    /// exists, else the file of the same name in the data directory's label folders (the
+    /// recorded `data`, else `DGRASP_DATA` or `../shared/data`). Either must still have the
+    /// recorded fingerprint, so a resumed run never trains on other labels.
+    pub fn locate_labels(&mut self) -> anyhow::Result<()> {
+        let path = if self.labels.exists() {
+            self.labels.clone()
+        } else {
+            let stem = self.labels.file_stem().map(PathBuf::from).ok_or_else(|| {
+                anyhow::anyhow!("run.json: label file {} has no name", self.labels.display())
+            })?;
+            let data = self.data.clone().or_else(crate::data::default_data_dir);
+            resolve_label_file(&stem, data.as_deref()).with_context(|| {
+                format!(
+                    "run.json: the label file {} is not on this machine",
+                    self.labels.display()
+                )
+            })?
+        };
+        if let Some(want) = &self.labels_fingerprint {
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+            let have = fnv1a64(&bytes);
+            anyhow::ensure!(
+                have == *want,
+                "{}: not the label file the run started with (fingerprint {have}, run.json \
+                 records {want})",
+                path.display()
+            );
+        }
+        self.labels = path;
+        Ok(())
     }
 }
 
@@ -60,10 +113,12 @@ pub fn create_run_dir(dir: &Path, cfg: &TrainConfig, inputs: &RunInputs) -> anyh
     Ok(())
 }
 
-/// The config and inputs of an existing run (for `--resume`).
+/// The config and inputs of an existing run (for `--resume`), its label file located on this
+/// machine ([`RunInputs::locate_labels`]).
 pub fn read_run_dir(dir: &Path) -> anyhow::Result<(TrainConfig, RunInputs)> {
     let cfg = TrainConfig::read(&dir.join("config.json"))?;
-    let inputs: RunInputs = read_json(&dir.join("run.json"))?;
+    let mut inputs: RunInputs = read_json(&dir.join("run.json"))?;
+    inputs.locate_labels()?;
     Ok((cfg, inputs))
 }
 
@@ -124,4 +179,50 @@ pub fn newest_checkpoint(
         dir.display(),
         problems.join("; ")
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run dir whose `run.json` records labels at `recorded` with the fingerprint of `content`.
+    fn run_inputs(recorded: &Path, data: &Path, content: &[u8]) -> RunInputs {
+        RunInputs {
+            labels: recorded.to_path_buf(),
+            object: Some(2),
+            data: Some(data.to_path_buf()),
+            objects: None,
+            command: Vec::new(),
+            labels_fingerprint: Some(fnv1a64(content)),
+        }
+    }
+
+    #[test]
+    fn a_moved_run_finds_its_labels_by_name_and_only_with_the_same_content() {
+        let tmp = tempfile::tempdir().unwrap();
+        let data = tmp.path().join("data");
+        std::fs::create_dir_all(data.join("labels")).unwrap();
+        let here = data.join("labels/train_labels.npz");
+        std::fs::write(&here, b"the labels").unwrap();
+        let gone = Path::new("/elsewhere/shared/data/labels/train_labels.npz");
+
+        let mut moved = run_inputs(gone, &data, b"the labels");
+        moved.locate_labels().unwrap();
+        assert_eq!(moved.labels, here);
+        assert!(moved.same_labels(&run_inputs(gone, &data, b"the labels")));
+        assert!(!moved.same_labels(&run_inputs(gone, &data, b"other labels")));
+
+        let mut changed = run_inputs(gone, &data, b"other labels");
+        let err = format!("{:#}", changed.locate_labels().unwrap_err());
+        assert!(
+            err.contains("not the label file the run started with"),
+            "{err}"
+        );
+        let mut missing = run_inputs(Path::new("/elsewhere/none.npz"), &data, b"x");
+        let err = format!("{:#}", missing.locate_labels().unwrap_err());
+        assert!(
+            err.contains("/elsewhere/none.npz") && err.contains("not on this machine"),
+            "{err}"
+        );
+    }
 }

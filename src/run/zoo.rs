@@ -141,7 +141,7 @@ pub fn start_or_resume(
         let mut old = TrainConfig::read(&dir.join("config.json"))?;
         let old_inputs: RunInputs = read_json(&dir.join("run.json"))?;
         anyhow::ensure!(
-            old_inputs.labels == inputs.labels && old_inputs.object == inputs.object,
+            old_inputs.same_labels(inputs) && old_inputs.object == inputs.object,
             "{}: holds a run of {} (object {:?}), not of {} (object {:?}); give another --out",
             dir.display(),
             old_inputs.labels.display(),
