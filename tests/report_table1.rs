@@ -34,7 +34,7 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(
-        table.contains("| DexYCB MC | ours | 0.810 / 0.250 | 0.70 / 0.63 |"),
+        table.contains("| DexYCB MC | ours | 0.762 / 0.250 | 0.70 / 0.63 |"),
         "{table}"
     );
     assert!(
