@@ -12,6 +12,14 @@ pub fn fnv1a64(bytes: &[u8]) -> String {
     format!("{h:016x}")
 }
 
+/// [`fnv1a64`] of a file's bytes (a label file's identity in reports and run directories);
+/// the error names the file.
+pub fn file_fingerprint(path: &std::path::Path) -> anyhow::Result<String> {
+    let bytes =
+        std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    Ok(fnv1a64(&bytes))
+}
+
 /// Deserialises a number that serde_json wrote as `null` because it was NaN (a metric that was
 /// not measured) back into NaN.
 pub fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {

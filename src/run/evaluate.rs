@@ -117,7 +117,7 @@ impl EvalInputs {
         Ok(ReportSource {
             policy: self.policy.display().to_string(),
             policy_fingerprint,
-            labels_fingerprint: file_fingerprint(&self.labels)?,
+            labels_fingerprint: crate::io::json::file_fingerprint(&self.labels)?,
             object: self.object,
             label: self.label,
         })
@@ -351,13 +351,6 @@ fn zoo_fingerprint(zoo: &BTreeMap<u32, PathBuf>) -> anyhow::Result<String> {
         text += &format!("{id}:{};", ReportSource::policy_fingerprint(&p, None));
     }
     Ok(crate::io::json::fnv1a64(text.as_bytes()))
-}
-
-/// FNV-1a of a file's bytes (the label file's identity in reports).
-pub fn file_fingerprint(path: &Path) -> anyhow::Result<String> {
-    let bytes =
-        std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
-    Ok(crate::io::json::fnv1a64(&bytes))
 }
 
 /// The hand's solids for the interpenetration measures: the visual meshes of the MANO URDF

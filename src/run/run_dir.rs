@@ -4,7 +4,7 @@
 //! learned ψ), `metrics.csv` and `events/` (TensorBoard).
 
 use crate::data::data_dir::resolve_label_file;
-use crate::io::json::fnv1a64;
+use crate::io::json::file_fingerprint;
 use crate::rl::checkpoint::{read_json, write_json_atomic, Checkpoint};
 use crate::rng::Xorshift;
 use crate::run::config::TrainConfig;
@@ -42,7 +42,7 @@ impl RunInputs {
         let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
         let labels = absolute(labels.unwrap_or(Path::new(DEMO_LABELS)));
         Self {
-            labels_fingerprint: std::fs::read(&labels).ok().map(|b| fnv1a64(&b)),
+            labels_fingerprint: file_fingerprint(&labels).ok(),
             labels,
             object,
             data: data.map(absolute),
@@ -81,9 +81,7 @@ impl RunInputs {
             })?
         };
         if let Some(want) = &self.labels_fingerprint {
-            let bytes =
-                std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
-            let have = fnv1a64(&bytes);
+            let have = file_fingerprint(&path)?;
             anyhow::ensure!(
                 have == *want,
                 "{}: not the label file the run started with (fingerprint {have}, run.json \
@@ -193,7 +191,7 @@ mod tests {
             data: Some(data.to_path_buf()),
             objects: None,
             command: Vec::new(),
-            labels_fingerprint: Some(fnv1a64(content)),
+            labels_fingerprint: Some(crate::io::json::fnv1a64(content)),
         }
     }
 
