@@ -8,6 +8,7 @@ mod hand;
 mod import_policy;
 mod labels;
 mod merge;
+mod pick_checkpoint;
 mod progress;
 mod report;
 mod synth_labels;
@@ -52,6 +53,8 @@ enum Command {
     Plot(view::PlotArgs),
     /// Import a released raisimGymTorch policy (`full_N.pt`) as a policy directory.
     ImportPolicy(import_policy::ImportPolicyArgs),
+    /// Make one checkpoint of a training run a policy directory (to evaluate, commit, resume).
+    PickCheckpoint(pick_checkpoint::PickCheckpointArgs),
     /// Hand descriptions: import a URDF, show a description.
     #[command(subcommand)]
     Hand(hand::HandCommand),
@@ -83,6 +86,7 @@ pub fn main() -> ExitCode {
         Command::ExportGltf(a) => view::export_gltf(a),
         Command::Plot(a) => view::plot(a),
         Command::ImportPolicy(a) => import_policy::run(a),
+        Command::PickCheckpoint(a) => pick_checkpoint::run(a),
         Command::Hand(c) => hand::run(c),
         Command::Data(c) => data::run(c),
         Command::Labels(c) => labels::run(c),

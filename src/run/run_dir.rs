@@ -179,6 +179,54 @@ pub fn newest_checkpoint(
     )
 }
 
+/// Makes `out` a run directory holding one checkpoint of a run, so that a chosen iteration
+/// (e.g. the one that held most training labels) becomes a policy that `eval --policy out` runs
+/// and `train-grasp --resume out` continues: `checkpoint` is `<run>/checkpoints/iter_NNNNN.json`
+/// (or `latest.json`); `out` gets its `policy.json`, the checkpoint as `checkpoints/latest.json`
+/// (parameters packed), the run's `config.json` and `run.json`, and `metrics.csv` up to the
+/// checkpoint's iteration. Returns that iteration. `out` must not hold a policy already.
+pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<usize> {
+    let run = checkpoint
+        .parent()
+        .filter(|d| d.ends_with("checkpoints"))
+        .and_then(Path::parent)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: expected a checkpoint inside a run's checkpoints/ folder",
+                checkpoint.display()
+            )
+        })?;
+    anyhow::ensure!(
+        !run.join(crate::run::policy::MOTION_POLICY_FILE).exists(),
+        "{}: a learned-ψ run; only grasp-policy runs can be picked from",
+        run.display()
+    );
+    let cfg = TrainConfig::read(&run.join("config.json"))?;
+    let inputs: RunInputs = read_json(&run.join("run.json"))?;
+    let ck: Checkpoint<serde_json::Value> = read_json(checkpoint)?;
+    ck.learner
+        .validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", checkpoint.display()))?;
+    anyhow::ensure!(
+        !out.join("policy.json").exists(),
+        "{}: already holds a policy.json; pick into a new directory",
+        out.display()
+    );
+    std::fs::create_dir_all(out.join("checkpoints"))
+        .with_context(|| format!("creating {}", out.display()))?;
+    write_json_atomic(&out.join("config.json"), &cfg)?;
+    write_json_atomic(&out.join("run.json"), &inputs)?;
+    write_json_atomic(&out.join("checkpoints/latest.json"), &ck)?;
+    let metrics = run.join("metrics.csv");
+    if metrics.exists() {
+        std::fs::copy(&metrics, out.join("metrics.csv"))
+            .with_context(|| format!("copying {}", metrics.display()))?;
+        crate::run::metrics::truncate_csv(&out.join("metrics.csv"), ck.iteration)?;
+    }
+    write_json_atomic(&out.join("policy.json"), &ck.policy())?;
+    Ok(ck.iteration)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,6 +241,66 @@ mod tests {
             command: Vec::new(),
             labels_fingerprint: Some(crate::io::json::fnv1a64(content)),
         }
+    }
+
+    /// A run dir at `dir` with `config.json`, `run.json`, a checkpoint after `iteration`
+    /// iterations and a `metrics.csv` of `rows` iterations; returns the checkpoint.
+    fn write_run(dir: &Path, iteration: usize, rows: usize) -> Checkpoint<Vec<Xorshift>> {
+        let cfg = TrainConfig::default();
+        create_run_dir(dir, &cfg, &RunInputs::new(None, Some(2), None)).unwrap();
+        let mut rng = crate::rng::Rng::new(7);
+        let ck = Checkpoint {
+            iteration,
+            learner: crate::rl::ppo::LearnerState::new(5, 3, &cfg.ppo, &mut rng),
+            normalizer: None,
+            rng,
+            env_rngs: vec![Xorshift::new(3), Xorshift::new(4)],
+            env_steps: 1234,
+        };
+        write_json_atomic(
+            &dir.join(format!("checkpoints/iter_{iteration:05}.json")),
+            &ck,
+        )
+        .unwrap();
+        let csv: String = std::iter::once("iteration,total\n".to_string())
+            .chain((1..=rows).map(|i| format!("{i},0.5\n")))
+            .collect();
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+        ck
+    }
+
+    #[test]
+    fn a_picked_checkpoint_is_a_policy_and_a_run_to_resume() {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path().join("run");
+        let ck = write_run(&run, 3, 5);
+        let out = tmp.path().join("picked");
+        let file = run.join("checkpoints/iter_00003.json");
+        assert_eq!(pick_checkpoint(&file, &out).unwrap(), 3);
+
+        let policy: crate::rl::checkpoint::PolicySnapshot =
+            read_json(&out.join("policy.json")).unwrap();
+        assert_eq!(policy, ck.policy());
+        let kept: Checkpoint<Vec<Xorshift>> =
+            read_json(&out.join("checkpoints/latest.json")).unwrap();
+        assert_eq!(kept, ck);
+        let (_, resumed) = newest_checkpoint(&out.join("checkpoints"), 5, 3).unwrap();
+        assert_eq!(resumed, ck);
+        let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+        assert_eq!(metrics, "iteration,total\n1,0.5\n2,0.5\n3,0.5\n");
+        let inputs: RunInputs = read_json(&out.join("run.json")).unwrap();
+        assert_eq!(inputs.object, Some(2));
+        TrainConfig::read(&out.join("config.json")).unwrap();
+
+        let again = format!("{:#}", pick_checkpoint(&file, &out).unwrap_err());
+        assert!(again.contains("already holds a policy.json"), "{again}");
+        let loose = tmp.path().join("iter_00003.json");
+        std::fs::copy(&file, &loose).unwrap();
+        let err = format!(
+            "{:#}",
+            pick_checkpoint(&loose, &tmp.path().join("x")).unwrap_err()
+        );
+        assert!(err.contains("inside a run's checkpoints/ folder"), "{err}");
     }
 
     #[test]
