@@ -212,10 +212,7 @@ pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<usize> {
         "{}: already holds a policy.json; pick into a new directory",
         out.display()
     );
-    std::fs::create_dir_all(out.join("checkpoints"))
-        .with_context(|| format!("creating {}", out.display()))?;
-    write_json_atomic(&out.join("config.json"), &cfg)?;
-    write_json_atomic(&out.join("run.json"), &inputs)?;
+    create_run_dir(out, &cfg, &inputs)?;
     write_json_atomic(&out.join("checkpoints/latest.json"), &ck)?;
     let metrics = run.join("metrics.csv");
     if metrics.exists() {
