@@ -1,15 +1,20 @@
 //! `dgrasp generate`: sequences with an index; shards, then a resumed unsharded run, give the
-//! same dataset as one run; the sequences render.
+//! same dataset as one run; a zoo's shared policy generates what the policy does alone; the
+//! sequences render.
 
 mod cli_run;
 use cli_run::dgrasp_ok;
 use std::path::Path;
 
 fn generate(out: &Path, extra: &[&str]) -> String {
+    generate_with(Path::new("assets/pretrained/demo-motion"), out, extra)
+}
+
+fn generate_with(policy: &Path, out: &Path, extra: &[&str]) -> String {
     let mut args = vec![
         "generate",
         "--policy",
-        "assets/pretrained/demo-motion",
+        policy.to_str().unwrap(),
         "--object",
         "103",
         "--per-label",
@@ -58,4 +63,21 @@ fn shards_and_a_resumed_run_give_the_dataset_of_one_run() {
         "0".as_ref(),
     ]);
     assert!(sheet.join("contact_sheet.png").exists());
+
+    // The same policy as a zoo's shared policy: the same sequences.
+    let zoo = tmp.path().join("zoo/all_objects");
+    std::fs::create_dir_all(&zoo).unwrap();
+    for e in std::fs::read_dir("assets/pretrained/demo-motion").unwrap() {
+        let e = e.unwrap();
+        if e.path().is_file() {
+            std::fs::copy(e.path(), zoo.join(e.file_name())).unwrap();
+        }
+    }
+    let by_zoo = tmp.path().join("by-zoo");
+    generate_with(&tmp.path().join("zoo"), &by_zoo, &[]);
+    assert_eq!(
+        std::fs::read_to_string(by_zoo.join("index.json")).unwrap(),
+        index,
+        "the zoo's shared copy of the policy generates another dataset than the policy"
+    );
 }

@@ -1,6 +1,7 @@
 //! `eval --policy ZOO`: a directory of per-object policies (`<id>_<name>/policy.json`) evaluates
-//! each label with its object's policy, and names the objects it has no policy for; the
-//! zoo's sharded evaluation merges into the unsharded one; the contact sheet of a label that
+//! each label with its object's policy, and names the objects it has no policy for; a shared
+//! `all_objects/` policy acts for the objects without one; the zoo's sharded evaluation merges
+//! into the unsharded one; the contact sheet of a label that
 //! held.
 
 mod cli_run;
@@ -82,6 +83,27 @@ fn a_zoo_evaluates_each_label_with_its_objects_policy() {
         std::fs::read(&merged).unwrap(),
         std::fs::read(tmp.path().join("zoo.json")).unwrap()
     );
+}
+
+#[test]
+fn a_zoos_shared_policy_acts_for_the_objects_without_their_own() {
+    let tmp = tempfile::tempdir().unwrap();
+    let zoo = tmp.path().join("zoo");
+    let demo = Path::new("assets/pretrained/demo");
+    copy_dir(demo, &zoo.join("101_demo_box"));
+    copy_dir(demo, &zoo.join("all_objects"));
+    let by_zoo = eval(&zoo, &tmp.path().join("zoo.json"));
+    let by_demo = eval(demo, &tmp.path().join("demo.json"));
+    assert_eq!(
+        by_zoo["per_label"], by_demo["per_label"],
+        "the zoo with a shared policy evaluates every label as the demo policy does"
+    );
+    assert_eq!(by_zoo["total"]["n_labels"], 24);
+    assert!(by_zoo.get("objects_without_policy").is_none());
+    // The shared policy alone is a zoo too.
+    std::fs::remove_dir_all(zoo.join("101_demo_box")).unwrap();
+    let shared_only = eval(&zoo, &tmp.path().join("shared.json"));
+    assert_eq!(shared_only["per_label"], by_demo["per_label"]);
 }
 
 #[test]

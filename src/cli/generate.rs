@@ -279,7 +279,7 @@ fn goal_space(a: &GenerateArgs, data: Option<&Path>) -> anyhow::Result<GoalSpace
 }
 
 /// The sequences still to generate, per policy: one policy for all labels, or a zoo's per
-/// object (labels of objects without a policy are named and left out).
+/// object and its shared policy's (objects without a policy are named and left out).
 fn plan(
     a: &GenerateArgs,
     labels: &[GraspLabel],
@@ -303,32 +303,20 @@ fn plan(
     };
     match zoo_policies(&a.policy)? {
         Some(zoo) => {
-            let first = load_policy(zoo.values().next().expect("a zoo has a policy"))?.1;
+            let first = load_policy(zoo.first())?.1;
             let mut work = Vec::new();
-            for (id, dir) in &zoo {
-                if !labels.iter().any(|l| l.object.id == *id) {
-                    continue;
-                }
-                let group = zoo_groups(
-                    &std::iter::once((*id, dir.clone())).collect(),
-                    labels,
-                    &first,
-                    &[],
-                )?;
-                for g in group {
-                    work.push(Work {
-                        wrist: wrist_of(dir, &g.cfg)?,
-                        policy: g.policy.expect("zoo groups hold a policy"),
-                        sequences: todo(&g.members),
-                        cfg: g.cfg,
-                    });
-                }
+            for g in zoo_groups(&zoo, labels, &first, &[])? {
+                let dir = g.dir.as_deref().expect("zoo groups name their directory");
+                work.push(Work {
+                    wrist: wrist_of(dir, &g.cfg)?,
+                    policy: g.policy.expect("zoo groups hold a policy"),
+                    sequences: todo(&g.members),
+                    cfg: g.cfg,
+                });
             }
-            for l in labels.iter().filter(|l| !zoo.contains_key(&l.object.id)) {
+            for (id, n) in zoo.objects_without_policy(labels) {
                 eprintln!(
-                    "object {} ({}): no policy in {}; its labels are not generated",
-                    l.object.id,
-                    l.object.name,
+                    "object {id}: no policy in {}; its {n} labels are not generated",
                     a.policy.display()
                 );
             }

@@ -14,13 +14,12 @@ use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::run::labels::load_label_selection;
 use crate::run::policy::{eval_env, load_policy};
-use crate::run::zoo::{zoo_groups, zoo_policies, PolicyGroup};
+use crate::run::zoo::{zoo_groups, zoo_policies, PolicyGroup, Zoo};
 use crate::shard::Shard;
 use crate::sim::hand_geometry::HandGeometry;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
 use rayon::prelude::*;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The labels an evaluation runs: the file's selection (`--object`, `--label`), narrowed to a
@@ -145,7 +144,7 @@ struct Subject {
     gt_ik: bool,
     /// The scripted expert (`--policy expert`).
     expert: bool,
-    zoo: Option<BTreeMap<u32, PathBuf>>,
+    zoo: Option<Zoo>,
     policy: Option<PolicySnapshot>,
     cfg: TrainConfig,
 }
@@ -164,10 +163,7 @@ impl Subject {
         let (policy, cfg) = match &zoo {
             _ if gt_pd || expert => (None, TrainConfig::default()),
             // The zoo's first policy's config stands for the run's settings (all must agree).
-            Some(z) => (
-                None,
-                load_policy(z.values().next().expect("a zoo has a policy"))?.1,
-            ),
+            Some(z) => (None, load_policy(z.first())?.1),
             None => {
                 let (p, c) = load_policy(policy_path)?;
                 (Some(p), c)
@@ -212,6 +208,7 @@ impl Subject {
             Some(z) => zoo_groups(z, labels, &self.cfg, sets)?,
             None => vec![PolicyGroup {
                 policy: self.policy.clone(),
+                dir: None,
                 cfg: self.cfg.clone(),
                 members: (0..labels.len()).collect(),
             }],
@@ -305,7 +302,7 @@ pub fn stability_test(
         shard,
     );
     if let Some(z) = &subject.zoo {
-        report.objects_without_policy = objects_without_policy(z, &labels);
+        report.objects_without_policy = z.objects_without_policy(&labels);
     }
     Ok((report, records))
 }
@@ -331,24 +328,16 @@ fn interpenetration_probe(
     )?)
 }
 
-/// Labels per object of `labels` for which the zoo has no policy.
-fn objects_without_policy(
-    zoo: &BTreeMap<u32, PathBuf>,
-    labels: &[GraspLabel],
-) -> BTreeMap<u32, usize> {
-    let mut missing = BTreeMap::new();
-    for l in labels.iter().filter(|l| !zoo.contains_key(&l.object.id)) {
-        *missing.entry(l.object.id).or_insert(0) += 1;
-    }
-    missing
-}
-
-/// FNV-1a over a zoo's objects and their policies' fingerprints.
-fn zoo_fingerprint(zoo: &BTreeMap<u32, PathBuf>) -> anyhow::Result<String> {
+/// FNV-1a over a zoo's objects and their policies' fingerprints (and its shared policy's).
+fn zoo_fingerprint(zoo: &Zoo) -> anyhow::Result<String> {
     let mut text = String::new();
-    for (id, dir) in zoo {
+    for (id, dir) in &zoo.objects {
         let (p, _) = load_policy(dir)?;
         text += &format!("{id}:{};", ReportSource::policy_fingerprint(&p, None));
+    }
+    if let Some(dir) = &zoo.shared {
+        let (p, _) = load_policy(dir)?;
+        text += &format!("shared:{};", ReportSource::policy_fingerprint(&p, None));
     }
     Ok(crate::io::json::fnv1a64(text.as_bytes()))
 }

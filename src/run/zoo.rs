@@ -52,16 +52,61 @@ pub fn object_runs(
         .collect())
 }
 
-/// The policies of a zoo directory by object id: its subdirectories `<id>_<name>/` that hold a
-/// `policy.json`. `None` when `dir` is not a zoo (it holds a `policy.json` itself, is a file, or
-/// has no such subdirectory).
-pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<BTreeMap<u32, PathBuf>>> {
+/// The directory of a zoo that holds its shared policy: one trained on the labels of several
+/// objects, which acts for every object without a directory `<id>_<name>/` of its own.
+pub const SHARED_POLICY_DIR: &str = "all_objects";
+
+/// A zoo's policies: one per object, and a shared one for the other objects.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Zoo {
+    /// Policy directories by object id (`<id>_<name>/`).
+    pub objects: BTreeMap<u32, PathBuf>,
+    /// The shared policy's directory ([`SHARED_POLICY_DIR`]), when the zoo has one.
+    pub shared: Option<PathBuf>,
+}
+
+impl Zoo {
+    /// The policy directory that acts for object `id`: its own, else the shared one.
+    pub fn policy_for(&self, id: u32) -> Option<&Path> {
+        self.objects
+            .get(&id)
+            .or(self.shared.as_ref())
+            .map(PathBuf::as_path)
+    }
+
+    /// One policy directory of the zoo (the lowest object's, else the shared one), whose
+    /// config stands for the zoo's settings (all must agree).
+    pub fn first(&self) -> &Path {
+        self.objects
+            .values()
+            .next()
+            .or(self.shared.as_ref())
+            .expect("a zoo has a policy")
+    }
+
+    /// Labels per object of `labels` for which the zoo has no policy.
+    pub fn objects_without_policy(&self, labels: &[GraspLabel]) -> BTreeMap<u32, usize> {
+        let mut missing = BTreeMap::new();
+        for l in labels
+            .iter()
+            .filter(|l| self.policy_for(l.object.id).is_none())
+        {
+            *missing.entry(l.object.id).or_insert(0) += 1;
+        }
+        missing
+    }
+}
+
+/// The policies of a zoo directory: its subdirectories `<id>_<name>/` that hold a
+/// `policy.json`, and [`SHARED_POLICY_DIR`] when it holds one. `None` when `dir` is not a zoo
+/// (it holds a `policy.json` itself, is a file, or has no such subdirectory).
+pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<Zoo>> {
     if !dir.is_dir() || dir.join("policy.json").exists() {
         return Ok(None);
     }
     let entries = std::fs::read_dir(dir)
         .map_err(|e| anyhow::anyhow!("{}: cannot list: {e}", dir.display()))?;
-    let mut policies = BTreeMap::new();
+    let mut objects = BTreeMap::new();
     for e in entries.filter_map(Result::ok) {
         let path = e.path();
         let id = e
@@ -70,7 +115,7 @@ pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<BTreeMap<u32, PathBuf>>
             .and_then(|n| n.split_once('_'))
             .and_then(|(id, _)| id.parse::<u32>().ok());
         if let (Some(id), true) = (id, path.join("policy.json").exists()) {
-            if let Some(other) = policies.insert(id, path.clone()) {
+            if let Some(other) = objects.insert(id, path.clone()) {
                 anyhow::bail!(
                     "{}: two policies for object {id}: {} and {}",
                     dir.display(),
@@ -80,32 +125,45 @@ pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<BTreeMap<u32, PathBuf>>
             }
         }
     }
-    Ok((!policies.is_empty()).then_some(policies))
+    let shared = Some(dir.join(SHARED_POLICY_DIR)).filter(|d| d.join("policy.json").exists());
+    Ok((!objects.is_empty() || shared.is_some()).then_some(Zoo { objects, shared }))
 }
 
 /// The labels (positions in the evaluated list) one policy acts on, with its config.
 pub struct PolicyGroup {
     /// The policy (None: the GT+PD / GT+IK baseline).
     pub policy: Option<PolicySnapshot>,
+    /// The directory it was loaded from (a zoo's groups).
+    pub dir: Option<PathBuf>,
     /// Its config (with `--set`).
     pub cfg: TrainConfig,
     /// Positions of its labels in the evaluated list.
     pub members: Vec<usize>,
 }
 
-/// A zoo's groups: each object of `labels` that has a policy, with that policy and its config
-/// (with `--set`), which must give the same simulator settings and schedule as `cfg`.
+/// A zoo's groups: each object of `labels` that has a policy of its own, then the labels the
+/// shared policy acts for, each with its policy and config (with `--set`), which must give the
+/// same simulator settings and schedule as `cfg`.
 pub fn zoo_groups(
-    zoo: &BTreeMap<u32, PathBuf>,
+    zoo: &Zoo,
     labels: &[GraspLabel],
     cfg: &TrainConfig,
     sets: &[&str],
 ) -> anyhow::Result<Vec<PolicyGroup>> {
-    let mut groups = Vec::new();
-    for (id, dir) in zoo {
+    let own = zoo.objects.iter().map(|(id, dir)| {
         let members: Vec<usize> = (0..labels.len())
             .filter(|&k| labels[k].object.id == *id)
             .collect();
+        (dir, members)
+    });
+    let shared = zoo.shared.iter().map(|dir| {
+        let members: Vec<usize> = (0..labels.len())
+            .filter(|&k| !zoo.objects.contains_key(&labels[k].object.id))
+            .collect();
+        (dir, members)
+    });
+    let mut groups = Vec::new();
+    for (dir, members) in own.chain(shared) {
         if members.is_empty() {
             continue;
         }
@@ -120,6 +178,7 @@ pub fn zoo_groups(
         );
         groups.push(PolicyGroup {
             policy: Some(policy),
+            dir: Some(dir.clone()),
             cfg: own,
             members,
         });
@@ -208,11 +267,36 @@ mod tests {
         }
         std::fs::create_dir_all(tmp.path().join("7_no_policy_yet")).unwrap();
         let zoo = zoo_policies(tmp.path()).unwrap().unwrap();
-        assert_eq!(zoo.keys().copied().collect::<Vec<_>>(), vec![4, 12]);
+        assert_eq!(zoo.objects.keys().copied().collect::<Vec<_>>(), vec![4, 12]);
+        assert_eq!(zoo.shared, None);
         assert!(zoo_policies(&tmp.path().join("notes")).unwrap().is_none());
         assert!(zoo_policies(&tmp.path().join("7_no_policy_yet"))
             .unwrap()
             .is_none());
+    }
+
+    #[test]
+    fn the_shared_policy_acts_for_objects_without_their_own() {
+        let tmp = tempfile::tempdir().unwrap();
+        for d in ["101_demo_box", SHARED_POLICY_DIR] {
+            std::fs::create_dir_all(tmp.path().join(d)).unwrap();
+            std::fs::write(tmp.path().join(d).join("policy.json"), "{}").unwrap();
+        }
+        let zoo = zoo_policies(tmp.path()).unwrap().unwrap();
+        let shared = tmp.path().join(SHARED_POLICY_DIR);
+        assert_eq!(zoo.shared.as_deref(), Some(shared.as_path()));
+        assert_eq!(
+            zoo.policy_for(101),
+            Some(tmp.path().join("101_demo_box").as_path())
+        );
+        assert_eq!(zoo.policy_for(102), Some(shared.as_path()));
+        let labels = load_labels(Path::new(DEMO_LABELS), None, None).unwrap();
+        assert!(zoo.objects_without_policy(&labels).is_empty());
+        std::fs::remove_dir_all(&shared).unwrap();
+        let zoo = zoo_policies(tmp.path()).unwrap().unwrap();
+        assert_eq!(zoo.policy_for(102), None);
+        let missing = zoo.objects_without_policy(&labels);
+        assert_eq!(missing.keys().copied().collect::<Vec<_>>(), vec![102, 103]);
     }
 
     #[test]
