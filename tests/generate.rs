@@ -3,6 +3,7 @@
 //! sequences render.
 
 mod cli_run;
+mod common;
 use cli_run::dgrasp_ok;
 use std::path::Path;
 
@@ -65,14 +66,10 @@ fn shards_and_a_resumed_run_give_the_dataset_of_one_run() {
     assert!(sheet.join("contact_sheet.png").exists());
 
     // The same policy as a zoo's shared policy: the same sequences.
-    let zoo = tmp.path().join("zoo/all_objects");
-    std::fs::create_dir_all(&zoo).unwrap();
-    for e in std::fs::read_dir("assets/pretrained/demo-motion").unwrap() {
-        let e = e.unwrap();
-        if e.path().is_file() {
-            std::fs::copy(e.path(), zoo.join(e.file_name())).unwrap();
-        }
-    }
+    common::copy_dir(
+        Path::new("assets/pretrained/demo-motion"),
+        &tmp.path().join("zoo/all_objects"),
+    );
     let by_zoo = tmp.path().join("by-zoo");
     generate_with(&tmp.path().join("zoo"), &by_zoo, &[]);
     assert_eq!(

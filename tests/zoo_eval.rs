@@ -5,18 +5,10 @@
 //! held.
 
 mod cli_run;
+mod common;
 use cli_run::dgrasp_ok;
+use common::copy_dir;
 use std::path::Path;
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.path().is_file() {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
-    }
-}
 
 fn eval(policy: &Path, json: &Path) -> serde_json::Value {
     dgrasp_ok([
