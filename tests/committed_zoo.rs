@@ -19,9 +19,15 @@ fn every_committed_zoo_entry_loads_carries_its_checkpoint_and_is_indexed() {
         let checkpoint = dir.join("checkpoints/latest.json");
         if checkpoint.exists() {
             let (carried, _) = load_policy(&checkpoint).unwrap();
-            assert!(policy == carried, "{name}: policy.json is not its checkpoint's policy");
+            assert!(
+                policy == carried,
+                "{name}: policy.json is not its checkpoint's policy"
+            );
         }
-        assert!(index.contains(&format!("`{name}/`")), "{name}: not in the zoo's index");
+        assert!(
+            index.contains(&format!("`{name}/`")),
+            "{name}: not in the zoo's index"
+        );
         let these = (cfg.sim.clone(), cfg.stability_protocol().unwrap());
         match &settings {
             None => settings = Some(these),
