@@ -1,7 +1,7 @@
 //! The committed zoo (`assets/pretrained/dexycb-mc/`): every entry loads, an entry that carries
 //! a checkpoint has that checkpoint's policy as its `policy.json` (so `train-grasp --resume` on
-//! the entry continues the run that trained it), all entries share one physics and stability protocol (a zoo is
-//! evaluated at one), and the zoo's index names every entry.
+//! the entry continues the run that trained it), all entries share one physics and stability
+//! protocol (a zoo is evaluated at one), and the zoo's index names every entry.
 
 use dgrasp::run::policy::load_policy;
 use dgrasp::run::zoo::zoo_policies;
