@@ -28,11 +28,10 @@ fn every_committed_zoo_entry_loads_carries_its_checkpoint_and_is_indexed() {
             index.contains(&format!("`{name}/`")),
             "{name}: not in the zoo's index"
         );
-        let these = (cfg.sim.clone(), cfg.stability_protocol().unwrap());
         match &settings {
-            None => settings = Some(these),
+            None => settings = Some(cfg),
             Some(first) => assert!(
-                *first == these,
+                first.evaluates_as(&cfg).unwrap(),
                 "{name}: other physics or schedule than the zoo's first entry"
             ),
         }

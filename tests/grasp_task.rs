@@ -136,6 +136,49 @@ fn resume_continues_bit_for_bit_and_checkpoints_round_trip() {
     assert!(x.iter().zip(&y).all(|(u, v)| u.to_bits() == v.to_bits()));
 }
 
+/// With `imitation.iterations = 2`, the first two iterations clone the scripted expert (their
+/// KL column is 0: no PPO step), the third is PPO; the run differs from PPO alone, and a resume
+/// across the switch continues bit for bit.
+#[test]
+fn imitation_iterations_clone_the_expert_then_ppo_takes_over() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cloned = tmp.path().join("cloned");
+    let split = tmp.path().join("split");
+    let plain = tmp.path().join("plain");
+    let imitation = [
+        "--set",
+        "imitation.iterations=2",
+        "--set",
+        "task.expert_close_step=2",
+    ];
+    train(&cloned, &[&["--iterations", "3"][..], &imitation].concat());
+    train(&split, &[&["--iterations", "1"][..], &imitation].concat());
+    train(&plain, &["--iterations", "3"]);
+    let out = resume_in(Path::new("."), &split, &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read = |d: &Path| std::fs::read_to_string(d.join("policy.json")).unwrap();
+    assert_eq!(
+        read(&cloned),
+        read(&split),
+        "resume across the switch differs"
+    );
+    assert_ne!(read(&cloned), read(&plain));
+    let csv = std::fs::read_to_string(cloned.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let kl = header.iter().position(|&h| h == "kl").unwrap();
+    let kls: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|row| row.split(',').nth(kl).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(kls[..2], [0.0, 0.0], "{kls:?}");
+    assert!(kls[2] > 0.0, "{kls:?}");
+}
+
 #[test]
 fn bad_set_keys_are_named() {
     let tmp = tempfile::tempdir().unwrap();
@@ -401,6 +444,38 @@ fn the_expert_targets_the_label_plus_its_squeeze() {
             "coordinate {k}: {target} vs {want}"
         );
     }
+}
+
+/// With `expert_close_step`, the expert holds the fingers' targets at the label's initial finger
+/// angles for that many control steps, then targets the label.
+#[test]
+fn the_expert_keeps_the_start_fingers_until_its_close_step() {
+    use dgrasp::env::grasp_env::Episode;
+    let task = dgrasp::env::config::GraspTaskConfig {
+        expert_close_step: 2,
+        ..Default::default()
+    };
+    let (set, mut venv) = demo_venv(&task, 1, 1, 3);
+    venv.reset(Episode::Training, true).unwrap();
+    let std = task.action_std();
+    let targets = |venv: &dgrasp::env::vec_env::VecEnv| {
+        let a = venv.expert_actions();
+        let q = venv.envs()[0].state().q.clone();
+        (6..51)
+            .map(|k| q[k] + f64::from(a[k]) * std[k])
+            .collect::<Vec<f64>>()
+    };
+    let label = &set.labels[0];
+    let near = |got: &[f64], want: &[f64]| got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-5);
+    for _ in 0..2 {
+        let t = targets(&venv);
+        assert!(near(&t, &label.initial_qpos[6..]), "approach: {t:?}");
+        assert!(!near(&t, &label.grasp_qpos[6..]));
+        let a = venv.expert_actions();
+        venv.step(&a).unwrap();
+    }
+    let t = targets(&venv);
+    assert!(near(&t, &label.grasp_qpos[6..]), "closing: {t:?}");
 }
 
 /// With `task.test_phase_in_training`, a training episode enters test mode after its grasp

@@ -79,6 +79,11 @@ pub struct GraspTaskConfig {
     /// the squeeze that a label's penetration gives GT+PD and an approach from outside does not.
     #[serde(default)]
     pub expert_squeeze_rad: f64,
+    /// The scripted expert keeps the fingers' PD targets at the episode's start configuration
+    /// (the label's initial finger coordinates) for this many control steps while the wrist
+    /// approaches, then drives them to the label (0: toward the label from the first step).
+    #[serde(default)]
+    pub expert_close_step: usize,
     /// Training episodes without a motion phase end in the stability test's phase: after
     /// `grasp_steps` the table is lowered and the wrist frozen for the remaining steps, so the
     /// reward pays for holding the object as the test measures it. Not in the reference, whose
@@ -179,6 +184,7 @@ impl Default for GraspTaskConfig {
             unguided_wrist_action_std: 0.01,
             gt_pd_clamp_to_limits: false,
             expert_squeeze_rad: 0.0,
+            expert_close_step: 0,
             test_phase_in_training: false,
             grasp_steps: 60,
             trail_steps: 135,

@@ -308,18 +308,24 @@ impl GraspEnv {
 
     /// The scripted expert's action, in units of the action scale: each finger's residual puts
     /// its PD target at the label's angle (g̃_q's finger part over the finger scale), the four
-    /// fingers' flexion coordinates `task.expert_squeeze_rad` further; the wrist gets none
-    /// (guidance moves it, and its rotation starts at the label's). PD toward the label from the
-    /// approach, not from the label pose.
+    /// fingers' flexion coordinates `task.expert_squeeze_rad` further; before control step
+    /// `task.expert_close_step` it holds them at the label's initial finger angles instead. The
+    /// wrist gets none (guidance moves it, and its rotation starts at the label's). PD toward
+    /// the label from the approach, not from the label pose.
     pub fn expert_action(&self) -> Vec<f32> {
         // Coordinates 6.. are 15 joints × (x, y, z): index, middle, ring, little, then thumb.
         const FOUR_FINGERS_END: usize = 6 + 12 * 3;
         let squeeze = self.config.expert_squeeze_rad;
+        let approaching = self.step < self.config.expert_close_step;
         let mut a = vec![0.0f32; ACTION_DIM];
         for (k, v) in a.iter_mut().enumerate().skip(6) {
-            let flexion = k < FOUR_FINGERS_END && (k - 6) % 3 == 2;
-            let extra = if flexion { squeeze } else { 0.0 };
-            *v = ((self.state.pose_error[k - 3] + extra) / self.action_std[k]) as f32;
+            let error = if approaching {
+                self.label.initial_qpos[k] - self.state.q[k]
+            } else {
+                let flexion = k < FOUR_FINGERS_END && (k - 6) % 3 == 2;
+                self.state.pose_error[k - 3] + if flexion { squeeze } else { 0.0 }
+            };
+            *v = (error / self.action_std[k]) as f32;
         }
         a
     }

@@ -2,6 +2,7 @@
 //! normalisation and the random generator. Knows nothing about hands.
 
 pub mod checkpoint;
+pub mod imitation;
 pub mod normalizer;
 pub mod policy;
 pub mod ppo;

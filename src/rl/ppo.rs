@@ -310,6 +310,22 @@ impl Rollout {
         actions
     }
 
+    /// Stores a batch of observations (envs × obs_dim) with actions chosen elsewhere (a
+    /// teacher's), and the learner's mean, log-prob (under the rollout's σ) and value there.
+    pub fn follow(&mut self, learner: &LearnerState, obs: &[f32], actions: &[f32]) {
+        let l = &learner.layout;
+        let (mean, value) = evaluate(&learner.params, l, obs, self.envs);
+        for e in 0..self.envs {
+            let r = e * l.act_dim..(e + 1) * l.act_dim;
+            let lp = gaussian_log_prob(&actions[r.clone()], &mean[r], &self.std);
+            self.log_probs.push(lp);
+        }
+        self.obs.extend_from_slice(obs);
+        self.actions.extend_from_slice(actions);
+        self.means.extend_from_slice(&mean);
+        self.values.extend_from_slice(&value);
+    }
+
     /// Records the rewards and dones of the step just taken.
     pub fn record(&mut self, rewards: &[f64], dones: &[bool]) {
         self.rewards.extend(rewards.iter().map(|&r| r as f32));
@@ -410,23 +426,12 @@ pub fn update(
     );
     let (od, ad) = (learner.layout.obs_dim, learner.layout.act_dim);
     let total = rollout.values.len();
-    let mb_size = total / cfg.minibatches;
     let mut stats = UpdateStats::default();
     let mut count = 0.0;
     for _ in 0..cfg.epochs {
-        let order: Vec<usize> = match cfg.minibatch_order {
-            MinibatchOrder::InOrder => (0..total).collect(),
-            MinibatchOrder::Shuffled => rng.permutation(total),
-        };
-        // Both reference generators drop a last incomplete minibatch.
-        for idx in order.chunks_exact(mb_size) {
-            let gather = |src: &[f32], w: usize| {
-                let mut out = Vec::with_capacity(idx.len() * w);
-                for &i in idx {
-                    out.extend_from_slice(&src[i * w..(i + 1) * w]);
-                }
-                out
-            };
+        for idx in epoch_minibatches(total, cfg.minibatches, cfg.minibatch_order, rng) {
+            let idx = idx.as_slice();
+            let gather = |src: &[f32], w: usize| gather_rows(src, idx, w);
             let mb = Minibatch {
                 size: idx.len(),
                 obs: gather(&rollout.obs, od),
@@ -475,6 +480,33 @@ pub fn update(
     stats
 }
 
+/// The rows `idx` (each `w` wide) of the row-major `src`, in that order.
+pub(crate) fn gather_rows(src: &[f32], idx: &[usize], w: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(idx.len() * w);
+    for &i in idx {
+        out.extend_from_slice(&src[i * w..(i + 1) * w]);
+    }
+    out
+}
+
+/// The transitions of one epoch in minibatches of `total / minibatches`, in `order` (a last
+/// incomplete minibatch is dropped, as both reference generators do).
+pub(crate) fn epoch_minibatches(
+    total: usize,
+    minibatches: usize,
+    order: MinibatchOrder,
+    rng: &mut Rng,
+) -> Vec<Vec<usize>> {
+    let order: Vec<usize> = match order {
+        MinibatchOrder::InOrder => (0..total).collect(),
+        MinibatchOrder::Shuffled => rng.permutation(total),
+    };
+    order
+        .chunks_exact((total / minibatches).max(1))
+        .map(<[usize]>::to_vec)
+        .collect()
+}
+
 /// Scales `grads` so their global L2 norm is at most `max_norm` (PyTorch's `clip_grad_norm_`:
 /// factor max_norm / (norm + 1e-6) when below 1). Returns the norm before clipping.
 pub fn clip_global_norm(grads: &mut [f32], max_norm: f64) -> f64 {
@@ -493,7 +525,7 @@ pub fn clip_global_norm(grads: &mut [f32], max_norm: f64) -> f64 {
 }
 
 /// One Adam step in PyTorch's form: p −= lr / (1 − β₁ᵗ) · m / (√v / √(1 − β₂ᵗ) + ε).
-fn adam_step(learner: &mut LearnerState, grads: &[f32], cfg: &PpoConfig) {
+pub(crate) fn adam_step(learner: &mut LearnerState, grads: &[f32], cfg: &PpoConfig) {
     let [b1, b2] = cfg.adam_betas;
     let a = &mut learner.adam;
     a.t += 1;
@@ -526,7 +558,8 @@ fn leaky_relu(x: Tensor<2>) -> Tensor<2> {
     x.clone().mul_scalar(s) + relu(x).mul_scalar(1.0 - s)
 }
 
-fn mlp(x: Tensor<2>, layers: &[(Tensor<2>, Tensor<1>)]) -> Tensor<2> {
+/// The MLP of `layers` (LeakyReLU between them, none after the last) on a batch `x`.
+pub(crate) fn mlp(x: Tensor<2>, layers: &[(Tensor<2>, Tensor<1>)]) -> Tensor<2> {
     let mut h = x;
     for (i, (w, b)) in layers.iter().enumerate() {
         h = h.matmul(w.clone()) + b.clone().unsqueeze::<2>();
@@ -535,6 +568,86 @@ fn mlp(x: Tensor<2>, layers: &[(Tensor<2>, Tensor<1>)]) -> Tensor<2> {
         }
     }
     h
+}
+
+/// The learner's networks as autodiff leaves: actor and critic layers (weight, bias) and σ.
+pub(crate) struct NetworkLeaves {
+    /// Actor layers.
+    pub actor: Vec<(Tensor<2>, Tensor<1>)>,
+    /// Critic layers.
+    pub critic: Vec<(Tensor<2>, Tensor<1>)>,
+    /// Action σ.
+    pub std: Tensor<1>,
+}
+
+impl NetworkLeaves {
+    /// The learner's parameters as tensors that record gradients, on `device`.
+    pub fn new(learner: &LearnerState, device: &Device) -> Self {
+        let l = &learner.layout;
+        let p = &learner.params;
+        let leaf = |ls: &LayerShape| {
+            let w = Tensor::<2>::from_data(
+                TensorData::new(
+                    p[ls.offset..ls.bias_offset()].to_vec(),
+                    [ls.inputs, ls.outputs],
+                ),
+                device,
+            )
+            .require_grad();
+            let b = Tensor::<1>::from_data(
+                TensorData::new(
+                    p[ls.bias_offset()..ls.bias_offset() + ls.outputs].to_vec(),
+                    [ls.outputs],
+                ),
+                device,
+            )
+            .require_grad();
+            (w, b)
+        };
+        let std = Tensor::<1>::from_data(
+            TensorData::new(
+                p[l.std_offset..l.std_offset + l.act_dim].to_vec(),
+                [l.act_dim],
+            ),
+            device,
+        )
+        .require_grad();
+        Self {
+            actor: l.actor.iter().map(leaf).collect(),
+            critic: l.critic.iter().map(leaf).collect(),
+            std,
+        }
+    }
+
+    /// The gradients of `grads` on these leaves as one flat vector in the layout's order
+    /// (zero where a leaf got none).
+    pub fn flat_gradients(
+        &self,
+        layout: &PolicyLayout,
+        grads: &burn::tensor::Gradients,
+    ) -> Vec<f32> {
+        let mut flat = vec![0.0f32; layout.len];
+        let mut put = |offset: usize, g: Option<Vec<f32>>| {
+            if let Some(g) = g {
+                flat[offset..offset + g.len()].copy_from_slice(&g);
+            }
+        };
+        let data1 =
+            |t: Option<Tensor<1>>| t.map(|t| t.into_data().try_to_vec::<f32>().expect("f32"));
+        let data2 =
+            |t: Option<Tensor<2>>| t.map(|t| t.into_data().try_to_vec::<f32>().expect("f32"));
+        for (ls, (w, b)) in layout
+            .actor
+            .iter()
+            .zip(&self.actor)
+            .chain(layout.critic.iter().zip(&self.critic))
+        {
+            put(ls.offset, data2(w.grad(grads)));
+            put(ls.bias_offset(), data1(b.grad(grads)));
+        }
+        put(layout.std_offset, data1(self.std.grad(grads)));
+        flat
+    }
 }
 
 fn minibatch_gradients(
@@ -546,43 +659,16 @@ fn minibatch_gradients(
     let device = Device::flex().autodiff();
     let l = &learner.layout;
     let p = &learner.params;
-    let leaf = |ls: &LayerShape| {
-        let w = Tensor::<2>::from_data(
-            TensorData::new(
-                p[ls.offset..ls.bias_offset()].to_vec(),
-                [ls.inputs, ls.outputs],
-            ),
-            &device,
-        )
-        .require_grad();
-        let b = Tensor::<1>::from_data(
-            TensorData::new(
-                p[ls.bias_offset()..ls.bias_offset() + ls.outputs].to_vec(),
-                [ls.outputs],
-            ),
-            &device,
-        )
-        .require_grad();
-        (w, b)
-    };
-    let actor: Vec<_> = l.actor.iter().map(leaf).collect();
-    let critic: Vec<_> = l.critic.iter().map(leaf).collect();
-    let std = Tensor::<1>::from_data(
-        TensorData::new(
-            p[l.std_offset..l.std_offset + l.act_dim].to_vec(),
-            [l.act_dim],
-        ),
-        &device,
-    )
-    .require_grad();
+    let leaves = NetworkLeaves::new(learner, &device);
+    let (actor, critic, std) = (&leaves.actor, &leaves.critic, leaves.std.clone());
     let n = mb.size;
     let t2 =
         |v: &[f32], w: usize| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [n, w]), &device);
     let obs = t2(&mb.obs, l.obs_dim);
     let actions = t2(&mb.actions, l.act_dim);
 
-    let mu = mlp(obs.clone(), &actor);
-    let value = mlp(obs, &critic);
+    let mu = mlp(obs.clone(), actor);
+    let value = mlp(obs, critic);
     let std2 = std.clone().unsqueeze::<2>();
     let z = (actions - mu.clone()) / std2.clone();
     let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
@@ -611,26 +697,7 @@ fn minibatch_gradients(
         .add_scalar((half_log_2pi + 0.5) * l.act_dim as f64);
     let loss = surrogate_loss.clone() + value_loss.clone().mul_scalar(cfg.value_coef)
         - entropy.mul_scalar(cfg.entropy_coef);
-    let grads = loss.backward();
-
-    let mut flat = vec![0.0f32; l.len];
-    let mut put = |offset: usize, g: Option<Vec<f32>>| {
-        if let Some(g) = g {
-            flat[offset..offset + g.len()].copy_from_slice(&g);
-        }
-    };
-    let data1 = |t: Option<Tensor<1>>| t.map(|t| t.into_data().try_to_vec::<f32>().expect("f32"));
-    let data2 = |t: Option<Tensor<2>>| t.map(|t| t.into_data().try_to_vec::<f32>().expect("f32"));
-    for (ls, (w, b)) in l
-        .actor
-        .iter()
-        .zip(&actor)
-        .chain(l.critic.iter().zip(&critic))
-    {
-        put(ls.offset, data2(w.grad(&grads)));
-        put(ls.bias_offset(), data1(b.grad(&grads)));
-    }
-    put(l.std_offset, data1(std.grad(&grads)));
+    let flat = leaves.flat_gradients(l, &loss.backward());
 
     // KL(old ‖ new) per sample, summed over dimensions (the reference's formula).
     let mu_new: Vec<f32> = mu.into_data().try_to_vec().expect("f32");

@@ -39,6 +39,33 @@ pub struct TrainConfig {
     /// Start-state curriculum (off unless its share is above 0; configs without it read as off).
     #[serde(default)]
     pub curriculum: Curriculum,
+    /// Behaviour cloning of the scripted expert before PPO (off unless its iterations are above
+    /// 0; configs without it read as off).
+    #[serde(default)]
+    pub imitation: Imitation,
+}
+
+/// Behaviour cloning of the scripted expert (`GraspEnv::expert_action`, set by `task.expert_*`)
+/// before PPO: the first `iterations` iterations of a grasp run collect their episodes with the
+/// expert's actions and update the networks by [`crate::rl::imitation::imitation_update`]
+/// (actor toward the expert's actions, critic toward the returns of its episodes, with PPO's
+/// minibatches, gradient clip and learning rate); PPO takes over from the next iteration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Imitation {
+    /// Cloning iterations at the start of the run (0: none).
+    pub iterations: usize,
+    /// Passes over each cloning iteration's episodes.
+    pub epochs: usize,
+}
+
+impl Default for Imitation {
+    fn default() -> Self {
+        Self {
+            iterations: 0,
+            epochs: 16,
+        }
+    }
 }
 
 /// The start-state (reverse) curriculum: at PPO iteration i (1-based), each training episode
@@ -89,6 +116,7 @@ impl Default for TrainConfig {
             mesh_collision: "hull".into(),
             seed: 1,
             curriculum: Curriculum::default(),
+            imitation: Imitation::default(),
         }
     }
 }
@@ -105,6 +133,15 @@ impl TrainConfig {
             .and_then(|()| check_count("envs_per_label", self.envs_per_label, 1, 10_000))
             .and_then(|()| check_count("iterations", self.iterations, 0, 10_000_000))
             .and_then(|()| self.curriculum.validate())
+            .and_then(|()| {
+                check_count(
+                    "imitation.iterations",
+                    self.imitation.iterations,
+                    0,
+                    10_000_000,
+                )
+            })
+            .and_then(|()| check_count("imitation.epochs", self.imitation.epochs, 1, 10_000))
             .map_err(anyhow::Error::msg)?;
         mesh_collision(&self.mesh_collision)?;
         Ok(())
@@ -118,6 +155,12 @@ impl TrainConfig {
             self.sim.dt,
             self.sim.substeps,
         )
+    }
+
+    /// Whether `other` evaluates as this config does: the same simulator settings and the same
+    /// stability-test schedule (what every policy of a zoo must share).
+    pub fn evaluates_as(&self, other: &Self) -> anyhow::Result<bool> {
+        Ok(self.sim == other.sim && self.stability_protocol()? == other.stability_protocol()?)
     }
 
     /// Reads and validates a config file (a run dir's `config.json` or a `--config`).

@@ -13,9 +13,10 @@ use crate::env::ACTION_DIM;
 use crate::eval::grasp_test::{GraspTestTotals, StabilityProtocol};
 use crate::eval::runner::{grasp_stability, Controller};
 use crate::rl::checkpoint::{write_json_atomic, Checkpoint, PolicySnapshot};
+use crate::rl::imitation::imitation_update;
 use crate::rl::normalizer::ObsNormalizer;
 use crate::rl::policy::evaluate;
-use crate::rl::ppo::{update, LearnerState, Rollout};
+use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
 use crate::rng::Rng;
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::run::labels::load_labels;
@@ -133,6 +134,11 @@ impl Trainer {
         if cfg.task.motion.controller != MotionController::Learned {
             return Ok(Role::Grasp);
         }
+        anyhow::ensure!(
+            cfg.imitation.iterations == 0,
+            "imitation.iterations: the scripted expert acts for the grasp policy; a learned ψ \
+             (task.motion.controller = learned) has no expert to clone, expected 0"
+        );
         anyhow::ensure!(
             cfg.task.motion.steps > 0,
             "task.motion.controller = learned needs a motion phase (task.motion.steps > 0)"
@@ -292,7 +298,13 @@ impl Trainer {
                     n.update(&obs);
                     n.apply(&mut obs);
                 }
-                (rollout.act(&self.learner, &obs, &mut self.rng), true)
+                if self.imitating() {
+                    let actions = self.venv.expert_actions();
+                    rollout.follow(&self.learner, &obs, &actions);
+                    (actions, true)
+                } else {
+                    (rollout.act(&self.learner, &obs, &mut self.rng), true)
+                }
             }
         }
     }
@@ -337,15 +349,35 @@ impl Trainer {
         )
         .1;
         let t = Instant::now();
-        let stats = update(
-            &mut self.learner,
-            rollout,
-            &last_values,
-            &self.cfg.ppo,
-            &mut self.rng,
-        );
+        let stats = if self.imitating() {
+            let cloning = PpoConfig {
+                epochs: self.cfg.imitation.epochs,
+                ..self.cfg.ppo.clone()
+            };
+            imitation_update(
+                &mut self.learner,
+                rollout,
+                &last_values,
+                &cloning,
+                &mut self.rng,
+            )
+        } else {
+            update(
+                &mut self.learner,
+                rollout,
+                &last_values,
+                &self.cfg.ppo,
+                &mut self.rng,
+            )
+        };
         metrics.update_s = t.elapsed().as_secs_f64();
         metrics.update = stats;
+    }
+
+    /// Whether the current iteration clones the scripted expert (the first
+    /// `imitation.iterations` of a grasp run) instead of running PPO.
+    fn imitating(&self) -> bool {
+        matches!(self.role, Role::Grasp) && self.iteration < self.cfg.imitation.iterations
     }
 
     /// The learner as a policy.

@@ -171,7 +171,7 @@ pub fn zoo_groups(
         let own = own.with_sets(sets)?;
         own.validate()?;
         anyhow::ensure!(
-            own.sim == cfg.sim && own.stability_protocol()? == cfg.stability_protocol()?,
+            own.evaluates_as(cfg)?,
             "{}: its simulator settings or schedule differ from the zoo's other policies'; \
              evaluate it on its own",
             dir.display()
