@@ -446,36 +446,49 @@ fn the_expert_targets_the_label_plus_its_squeeze() {
     }
 }
 
-/// With `expert_close_step`, the expert holds the fingers' targets at the label's initial finger
-/// angles for that many control steps, then targets the label.
+/// With `expert_close_step`, the expert holds the fingers' targets for that many control steps
+/// at the label's initial finger angles (or, with `expert_approach_fingers = flat`, at 0), then
+/// targets the label.
 #[test]
-fn the_expert_keeps_the_start_fingers_until_its_close_step() {
+fn the_expert_keeps_its_approach_fingers_until_its_close_step() {
+    use dgrasp::env::config::ExpertApproach;
     use dgrasp::env::grasp_env::Episode;
-    let task = dgrasp::env::config::GraspTaskConfig {
-        expert_close_step: 2,
-        ..Default::default()
-    };
-    let (set, mut venv) = demo_venv(&task, 1, 1, 3);
-    venv.reset(Episode::Training, true).unwrap();
-    let std = task.action_std();
-    let targets = |venv: &dgrasp::env::vec_env::VecEnv| {
-        let a = venv.expert_actions();
-        let q = venv.envs()[0].state().q.clone();
-        (6..51)
-            .map(|k| q[k] + f64::from(a[k]) * std[k])
-            .collect::<Vec<f64>>()
-    };
-    let label = &set.labels[0];
-    let near = |got: &[f64], want: &[f64]| got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-5);
-    for _ in 0..2 {
+    for approach in [ExpertApproach::Start, ExpertApproach::Flat] {
+        let task = dgrasp::env::config::GraspTaskConfig {
+            expert_close_step: 2,
+            expert_approach_fingers: approach,
+            ..Default::default()
+        };
+        let (set, mut venv) = demo_venv(&task, 1, 1, 3);
+        venv.reset(Episode::Training, true).unwrap();
+        let std = task.action_std();
+        let targets = |venv: &dgrasp::env::vec_env::VecEnv| {
+            let a = venv.expert_actions();
+            let q = venv.envs()[0].state().q.clone();
+            (6..51)
+                .map(|k| q[k] + f64::from(a[k]) * std[k])
+                .collect::<Vec<f64>>()
+        };
+        let label = &set.labels[0];
+        let open = match approach {
+            ExpertApproach::Start => label.initial_qpos[6..].to_vec(),
+            ExpertApproach::Flat => vec![0.0; 45],
+        };
+        let near =
+            |got: &[f64], want: &[f64]| got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-5);
+        for _ in 0..2 {
+            let t = targets(&venv);
+            assert!(near(&t, &open), "{approach:?}, approach: {t:?}");
+            assert!(!near(&t, &label.grasp_qpos[6..]));
+            let a = venv.expert_actions();
+            venv.step(&a).unwrap();
+        }
         let t = targets(&venv);
-        assert!(near(&t, &label.initial_qpos[6..]), "approach: {t:?}");
-        assert!(!near(&t, &label.grasp_qpos[6..]));
-        let a = venv.expert_actions();
-        venv.step(&a).unwrap();
+        assert!(
+            near(&t, &label.grasp_qpos[6..]),
+            "{approach:?}, closing: {t:?}"
+        );
     }
-    let t = targets(&venv);
-    assert!(near(&t, &label.grasp_qpos[6..]), "closing: {t:?}");
 }
 
 /// With `task.test_phase_in_training`, a training episode enters test mode after its grasp

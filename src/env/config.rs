@@ -79,11 +79,14 @@ pub struct GraspTaskConfig {
     /// the squeeze that a label's penetration gives GT+PD and an approach from outside does not.
     #[serde(default)]
     pub expert_squeeze_rad: f64,
-    /// The scripted expert keeps the fingers' PD targets at the episode's start configuration
-    /// (the label's initial finger coordinates) for this many control steps while the wrist
-    /// approaches, then drives them to the label (0: toward the label from the first step).
+    /// The scripted expert keeps the fingers' PD targets at its approach configuration
+    /// (`expert_approach_fingers`) for this many control steps while the wrist approaches, then
+    /// drives them to the label (0: toward the label from the first step).
     #[serde(default)]
     pub expert_close_step: usize,
+    /// The fingers' targets of the scripted expert before `expert_close_step`.
+    #[serde(default)]
+    pub expert_approach_fingers: ExpertApproach,
     /// Training episodes without a motion phase end in the stability test's phase: after
     /// `grasp_steps` the table is lowered and the wrist frozen for the remaining steps, so the
     /// reward pays for holding the object as the test measures it. Not in the reference, whose
@@ -137,6 +140,19 @@ pub struct MotionPhaseConfig {
     pub controller: MotionController,
 }
 
+/// Where the scripted expert holds the fingers while the wrist approaches.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExpertApproach {
+    /// The label's initial finger angles (DexYCB's `qpos_reset`: the recorded pre-grasp hand;
+    /// for labels without one, the grasp's own fingers).
+    #[default]
+    Start,
+    /// The flat hand, every finger angle 0: open for labels whose start is the closed grasp
+    /// moved back (GraspTTA, ContactOpt).
+    Flat,
+}
+
 /// What drives the wrist toward the object's target in the motion phase.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -185,6 +201,7 @@ impl Default for GraspTaskConfig {
             gt_pd_clamp_to_limits: false,
             expert_squeeze_rad: 0.0,
             expert_close_step: 0,
+            expert_approach_fingers: ExpertApproach::Start,
             test_phase_in_training: false,
             grasp_steps: 60,
             trail_steps: 135,

@@ -6,7 +6,8 @@
 
 use crate::data::labels::GraspLabel;
 use crate::env::config::{
-    GraspTaskConfig, MotionController, MOTION_REWARD_ORIENTATION, MOTION_REWARD_POSITION,
+    ExpertApproach, GraspTaskConfig, MotionController, MOTION_REWARD_ORIENTATION,
+    MOTION_REWARD_POSITION,
 };
 use crate::env::features::{TaskState, FEATURE_DIM, RAW_STATE_DIM};
 use crate::env::goal::{contact_ratio, GraspGoal};
@@ -309,7 +310,7 @@ impl GraspEnv {
     /// The scripted expert's action, in units of the action scale: each finger's residual puts
     /// its PD target at the label's angle (g̃_q's finger part over the finger scale), the four
     /// fingers' flexion coordinates `task.expert_squeeze_rad` further; before control step
-    /// `task.expert_close_step` it holds them at the label's initial finger angles instead. The
+    /// `task.expert_close_step` it holds them at `task.expert_approach_fingers` instead. The
     /// wrist gets none (guidance moves it, and its rotation starts at the label's). PD toward
     /// the label from the approach, not from the label pose.
     pub fn expert_action(&self) -> Vec<f32> {
@@ -320,7 +321,11 @@ impl GraspEnv {
         let mut a = vec![0.0f32; ACTION_DIM];
         for (k, v) in a.iter_mut().enumerate().skip(6) {
             let error = if approaching {
-                self.label.initial_qpos[k] - self.state.q[k]
+                let open = match self.config.expert_approach_fingers {
+                    ExpertApproach::Start => self.label.initial_qpos[k],
+                    ExpertApproach::Flat => 0.0,
+                };
+                open - self.state.q[k]
             } else {
                 let flexion = k < FOUR_FINGERS_END && (k - 6) % 3 == 2;
                 self.state.pose_error[k - 3] + if flexion { squeeze } else { 0.0 }
