@@ -380,7 +380,8 @@ pub fn compute_gae(
 /// Statistics of one update (means over its minibatches).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct UpdateStats {
-    /// Clipped surrogate loss.
+    /// Clipped surrogate loss (after a cloning update, [`crate::rl::imitation`], the action
+    /// loss).
     pub surrogate_loss: f64,
     /// Clipped value loss.
     pub value_loss: f64,
