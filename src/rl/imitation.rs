@@ -4,8 +4,8 @@
 //! networks. Knows nothing about hands.
 
 use crate::rl::ppo::{
-    adam_step, clip_global_norm, compute_gae, epoch_minibatches, gather_rows, mlp, LearnerState,
-    NetworkLeaves, PpoConfig, Rollout, UpdateStats,
+    adam_step, clip_global_norm, epoch_minibatches, gather_rows, mlp, LearnerState, NetworkLeaves,
+    PpoConfig, Rollout, UpdateStats,
 };
 use crate::rng::Rng;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -24,15 +24,7 @@ pub fn imitation_update(
     cfg: &PpoConfig,
     rng: &mut Rng,
 ) -> UpdateStats {
-    let (returns, _) = compute_gae(
-        &rollout.rewards,
-        &rollout.values,
-        &rollout.dones,
-        last_values,
-        rollout.envs,
-        cfg.gamma,
-        cfg.lambda,
-    );
+    let (returns, _) = rollout.gae(last_values, cfg);
     let (od, ad) = (learner.layout.obs_dim, learner.layout.act_dim);
     let total = rollout.values.len();
     let mut stats = UpdateStats::default();
@@ -53,19 +45,7 @@ pub fn imitation_update(
             count += 1.0;
         }
     }
-    if count > 0.0 {
-        stats.surrogate_loss /= count;
-        stats.value_loss /= count;
-        stats.grad_norm /= count;
-    }
-    let so = learner.layout.std_offset;
-    stats.learning_rate = learner.learning_rate;
-    stats.mean_std = learner.params[so..so + ad]
-        .iter()
-        .map(|&s| f64::from(s))
-        .sum::<f64>()
-        / ad as f64;
-    stats
+    stats.averaged(count, learner)
 }
 
 /// The action loss, value loss and flat gradient of the cloning loss on one minibatch.

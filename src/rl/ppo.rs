@@ -293,30 +293,33 @@ impl Rollout {
     pub fn act(&mut self, learner: &LearnerState, obs: &[f32], rng: &mut Rng) -> Vec<f32> {
         let l = &learner.layout;
         let (mean, value) = evaluate(&learner.params, l, obs, self.envs);
-        let std = &self.std;
         let mut actions = mean.clone();
         for (i, a) in actions.iter_mut().enumerate() {
-            *a += std[i % l.act_dim] * rng.normal() as f32;
+            *a += self.std[i % l.act_dim] * rng.normal() as f32;
         }
-        for e in 0..self.envs {
-            let r = e * l.act_dim..(e + 1) * l.act_dim;
-            let lp = gaussian_log_prob(&actions[r.clone()], &mean[r], std);
-            self.log_probs.push(lp);
-        }
-        self.obs.extend_from_slice(obs);
-        self.actions.extend_from_slice(&actions);
-        self.means.extend_from_slice(&mean);
-        self.values.extend_from_slice(&value);
+        self.store(l.act_dim, obs, &actions, mean, value);
         actions
     }
 
     /// Stores a batch of observations (envs × obs_dim) with actions chosen elsewhere (a
     /// teacher's), and the learner's mean, log-prob (under the rollout's σ) and value there.
     pub fn follow(&mut self, learner: &LearnerState, obs: &[f32], actions: &[f32]) {
-        let l = &learner.layout;
-        let (mean, value) = evaluate(&learner.params, l, obs, self.envs);
+        let (mean, value) = evaluate(&learner.params, &learner.layout, obs, self.envs);
+        self.store(learner.layout.act_dim, obs, actions, mean, value);
+    }
+
+    /// Appends one step: observations, actions, the learner's means and values, and the
+    /// actions' log-probs under the rollout's σ.
+    fn store(
+        &mut self,
+        act_dim: usize,
+        obs: &[f32],
+        actions: &[f32],
+        mean: Vec<f32>,
+        value: Vec<f32>,
+    ) {
         for e in 0..self.envs {
-            let r = e * l.act_dim..(e + 1) * l.act_dim;
+            let r = e * act_dim..(e + 1) * act_dim;
             let lp = gaussian_log_prob(&actions[r.clone()], &mean[r], &self.std);
             self.log_probs.push(lp);
         }
@@ -324,6 +327,20 @@ impl Rollout {
         self.actions.extend_from_slice(actions);
         self.means.extend_from_slice(&mean);
         self.values.extend_from_slice(&value);
+    }
+
+    /// GAE(γ, λ) returns and normalised advantages of this rollout ([`compute_gae`]), its last
+    /// observations valued `last_values`.
+    pub fn gae(&self, last_values: &[f32], cfg: &PpoConfig) -> (Vec<f32>, Vec<f32>) {
+        compute_gae(
+            &self.rewards,
+            &self.values,
+            &self.dones,
+            last_values,
+            self.envs,
+            cfg.gamma,
+            cfg.lambda,
+        )
     }
 
     /// Records the rewards and dones of the step just taken.
@@ -395,6 +412,23 @@ pub struct UpdateStats {
     pub mean_std: f64,
 }
 
+impl UpdateStats {
+    /// These sums over `count` minibatches as their means, with the learner's learning rate and
+    /// mean σ after the update.
+    pub(crate) fn averaged(mut self, count: f64, learner: &LearnerState) -> Self {
+        if count > 0.0 {
+            self.surrogate_loss /= count;
+            self.value_loss /= count;
+            self.kl /= count;
+            self.grad_norm /= count;
+        }
+        let std = action_std(&learner.params, &learner.layout);
+        self.learning_rate = learner.learning_rate;
+        self.mean_std = std.iter().map(|&s| s as f64).sum::<f64>() / std.len() as f64;
+        self
+    }
+}
+
 /// One minibatch, gathered from the rollout.
 struct Minibatch {
     size: usize,
@@ -416,15 +450,7 @@ pub fn update(
     cfg: &PpoConfig,
     rng: &mut Rng,
 ) -> UpdateStats {
-    let (returns, advantages) = compute_gae(
-        &rollout.rewards,
-        &rollout.values,
-        &rollout.dones,
-        last_values,
-        rollout.envs,
-        cfg.gamma,
-        cfg.lambda,
-    );
+    let (returns, advantages) = rollout.gae(last_values, cfg);
     let (od, ad) = (learner.layout.obs_dim, learner.layout.act_dim);
     let total = rollout.values.len();
     let mut stats = UpdateStats::default();
@@ -466,19 +492,7 @@ pub fn update(
     for s in &mut learner.params[so..so + ad] {
         *s = s.max(cfg.min_std as f32);
     }
-    if count > 0.0 {
-        stats.surrogate_loss /= count;
-        stats.value_loss /= count;
-        stats.kl /= count;
-        stats.grad_norm /= count;
-    }
-    stats.learning_rate = learner.learning_rate;
-    stats.mean_std = learner.params[so..so + ad]
-        .iter()
-        .map(|&s| s as f64)
-        .sum::<f64>()
-        / ad as f64;
-    stats
+    stats.averaged(count, learner)
 }
 
 /// The rows `idx` (each `w` wide) of the row-major `src`, in that order.
