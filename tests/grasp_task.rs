@@ -491,6 +491,48 @@ fn the_expert_keeps_its_approach_fingers_until_its_close_step() {
     }
 }
 
+/// `task.initial_fingers = flat` (the reference's `--mean_init`) starts every finger at 0 and
+/// leaves the wrist where the label starts it; the expert's `start` approach then holds the flat
+/// hand.
+#[test]
+fn flat_initial_fingers_start_the_hand_open() {
+    use dgrasp::env::config::{GraspTaskConfig, InitialFingers};
+    use dgrasp::env::grasp_env::Episode;
+    let mut starts = Vec::new();
+    for fingers in [InitialFingers::Label, InitialFingers::Flat] {
+        let task = GraspTaskConfig {
+            initial_fingers: fingers,
+            expert_close_step: 5,
+            ..Default::default()
+        };
+        let (set, mut venv) = demo_venv(&task, 1, 1, 3);
+        venv.reset(Episode::Training, false).unwrap();
+        let q = venv.envs()[0].state().q.clone();
+        let label = &set.labels[0];
+        let want: Vec<f64> = match fingers {
+            InitialFingers::Label => label.initial_qpos[6..].to_vec(),
+            InitialFingers::Flat => vec![0.0; 45],
+        };
+        for (k, (got, w)) in q[6..].iter().zip(&want).enumerate() {
+            assert!(
+                (got - w).abs() < 1e-6,
+                "{fingers:?}, finger {k}: {got} vs {w}"
+            );
+        }
+        let a = venv.expert_actions();
+        assert!(
+            a[6..].iter().all(|v| v.abs() < 1e-6),
+            "{fingers:?}: the expert holds the start fingers"
+        );
+        starts.push(venv.envs()[0].initial_wrist());
+        assert!(label.initial_qpos[6..].iter().any(|v| v.abs() > 0.05));
+    }
+    assert_eq!(
+        starts[0], starts[1],
+        "the wrist starts where the label says"
+    );
+}
+
 /// With `task.test_phase_in_training`, a training episode enters test mode after its grasp
 /// steps (without it, it stays in the grasp phase).
 #[test]

@@ -1,27 +1,86 @@
 //! `dgrasp pick-checkpoint`: one checkpoint of a training run as a policy directory of its own
-//! (the policy, the settings, the checkpoint to continue from, the metrics up to it).
+//! (the policy, the settings, the checkpoint to continue from, the metrics up to it), named or
+//! chosen by the stability test (`--best`).
 
+use crate::run::best_checkpoint::{best, score_checkpoints, write_scores_csv};
 use crate::run::run_dir::pick_checkpoint;
 use std::path::PathBuf;
+
+/// File in the picked directory listing every checkpoint's success (`--best`).
+const SCORES_FILE: &str = "checkpoint_success.csv";
 
 /// Arguments of `dgrasp pick-checkpoint`.
 #[derive(clap::Args, Debug)]
 pub struct PickCheckpointArgs {
-    /// The checkpoint: `RUN/checkpoints/iter_NNNNN.json` (or `latest.json`).
+    /// The checkpoint: `RUN/checkpoints/iter_NNNNN.json` (or `latest.json`); with `--best`, the
+    /// run directory.
     checkpoint: PathBuf,
     /// The new policy directory (must not hold a `policy.json`).
     #[arg(long)]
     out: PathBuf,
+    /// Evaluate every numbered checkpoint of the run with the stability test on the run's own
+    /// training labels and pick the one that held most (the later on ties); their figures go to
+    /// `OUT/checkpoint_success.csv`.
+    #[arg(long)]
+    best: bool,
+    /// With `--best`: also evaluate each checkpoint on this label file's labels of the run's
+    /// object (a path, or a short name such as `dexycb_test_labels`), for the CSV only.
+    #[arg(long)]
+    test_labels: Option<PathBuf>,
+    /// Reference data directory for `--test-labels` given by short name (default DGRASP_DATA
+    /// or ../shared/data).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Threads for the evaluations (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// Runs `dgrasp pick-checkpoint`.
 pub fn run(a: PickCheckpointArgs) -> anyhow::Result<()> {
-    let iteration = pick_checkpoint(&a.checkpoint, &a.out)?;
+    anyhow::ensure!(
+        a.best || a.test_labels.is_none(),
+        "--test-labels is for --best (the figures of every checkpoint)"
+    );
+    let (checkpoint, scores) = if a.best {
+        let test = a
+            .test_labels
+            .as_deref()
+            .map(|t| {
+                let data = a.data.clone().or_else(crate::data::default_data_dir);
+                crate::run::labels::label_file(Some(t), data.as_deref())
+            })
+            .transpose()?;
+        let threads = crate::cli::threads_or_all(a.threads);
+        let scores = score_checkpoints(&a.checkpoint, test.as_deref(), threads, &mut |i, n| {
+            eprintln!("checkpoint {}/{n}", i + 1)
+        })?;
+        for s in &scores {
+            eprintln!(
+                "iteration {:>5}: train success {:.3}{}",
+                s.iteration,
+                s.train_success,
+                s.test_success
+                    .map_or(String::new(), |t| format!(", test success {t:.3}"))
+            );
+        }
+        let chosen = best(&scores)
+            .expect("score_checkpoints finds at least one")
+            .path
+            .clone();
+        (chosen, Some(scores))
+    } else {
+        (a.checkpoint.clone(), None)
+    };
+    let iteration = pick_checkpoint(&checkpoint, &a.out)?;
+    if let Some(scores) = scores {
+        write_scores_csv(&a.out.join(SCORES_FILE), &scores)?;
+    }
     eprintln!(
         "{}: the policy after iteration {iteration} of {} (eval --policy {0}; train-grasp \
          --resume {0} continues from it)",
         a.out.display(),
-        a.checkpoint.display()
+        checkpoint.display()
     );
     Ok(())
 }

@@ -7,7 +7,7 @@ use crate::run::config::TrainConfig;
 use crate::run::metrics::IterationMetrics;
 use crate::run::run_dir::{create_run_dir, default_run_dir, read_run_dir, RunInputs};
 use crate::run::train::{Start, Trainer};
-use crate::run::zoo::{object_runs, start_or_resume};
+use crate::run::zoo::{object_runs, start_or_resume, warm_start_policy};
 use crate::shard::{Shard, ShardOrder};
 use std::path::{Path, PathBuf};
 
@@ -55,7 +55,8 @@ pub struct TrainGraspArgs {
     resume: Option<PathBuf>,
     /// Start from this policy's networks and std (a run or policy directory, or a
     /// `policy.json`/checkpoint file) instead of a fresh initialisation; the optimiser starts
-    /// fresh. The observation statistics come along when the policy has them.
+    /// fresh. The observation statistics come along when the policy has them. A zoo
+    /// directory: each object starts from its own entry (with `--object` or `--shard`).
     #[arg(long)]
     from: Option<PathBuf>,
     /// Train one shard of the label file's objects, each object its own run in
@@ -128,9 +129,12 @@ fn prepare(
     let mut inputs = RunInputs::new(Some(&labels), args.object, args.data.as_deref());
     inputs.objects = args.objects.as_deref().map(absolute);
     create_run_dir(&dir, &cfg, &inputs)?;
-    let start = Start::Fresh {
-        from: args.from.clone(),
-    };
+    let from = args
+        .from
+        .as_deref()
+        .map(|f| warm_start_policy(f, args.object))
+        .transpose()?;
+    let start = Start::Fresh { from };
     Ok((dir, cfg, inputs, start))
 }
 
@@ -224,7 +228,12 @@ fn train_shard(
     for run in runs {
         let mut inputs = RunInputs::new(Some(&labels), Some(run.object), args.data.as_deref());
         inputs.objects = args.objects.as_deref().map(absolute);
-        let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, args.from.clone())?;
+        let from = args
+            .from
+            .as_deref()
+            .map(|f| warm_start_policy(f, Some(run.object)))
+            .transpose()?;
+        let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, from)?;
         train_run(&run.dir, cfg, &inputs, threads, start, command)?;
     }
     Ok(())

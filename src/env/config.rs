@@ -87,6 +87,10 @@ pub struct GraspTaskConfig {
     /// The fingers' targets of the scripted expert before `expert_close_step`.
     #[serde(default)]
     pub expert_approach_fingers: ExpertApproach,
+    /// The finger angles every episode starts with (the wrist starts at the label's initial
+    /// pose either way).
+    #[serde(default)]
+    pub initial_fingers: InitialFingers,
     /// Training episodes without a motion phase end in the stability test's phase: after
     /// `grasp_steps` the table is lowered and the wrist frozen for the remaining steps, so the
     /// reward pays for holding the object as the test measures it. Not in the reference, whose
@@ -140,12 +144,25 @@ pub struct MotionPhaseConfig {
     pub controller: MotionController,
 }
 
+/// The finger angles an episode starts with.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialFingers {
+    /// The label's initial finger angles (DexYCB's `qpos_reset`: the recorded pre-grasp hand;
+    /// for labels without one, the grasp's own fingers).
+    #[default]
+    Label,
+    /// The flat hand, every finger angle 0: the reference's `--mean_init`
+    /// (`raisimGymTorch/helper/runner_gtta.py` lines 250–251 zero `qpos_reset[:, 6:]` of the
+    /// synthesised labels, whose start is otherwise the closed grasp moved back).
+    Flat,
+}
+
 /// Where the scripted expert holds the fingers while the wrist approaches.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ExpertApproach {
-    /// The label's initial finger angles (DexYCB's `qpos_reset`: the recorded pre-grasp hand;
-    /// for labels without one, the grasp's own fingers).
+    /// The episode's initial finger angles (`task.initial_fingers`).
     #[default]
     Start,
     /// The flat hand, every finger angle 0: open for labels whose start is the closed grasp
@@ -202,6 +219,7 @@ impl Default for GraspTaskConfig {
             expert_squeeze_rad: 0.0,
             expert_close_step: 0,
             expert_approach_fingers: ExpertApproach::Start,
+            initial_fingers: InitialFingers::Label,
             test_phase_in_training: false,
             grasp_steps: 60,
             trail_steps: 135,

@@ -6,7 +6,7 @@
 
 use crate::data::labels::GraspLabel;
 use crate::env::config::{
-    ExpertApproach, GraspTaskConfig, MotionController, MOTION_REWARD_ORIENTATION,
+    ExpertApproach, GraspTaskConfig, InitialFingers, MotionController, MOTION_REWARD_ORIENTATION,
     MOTION_REWARD_POSITION,
 };
 use crate::env::features::{TaskState, FEATURE_DIM, RAW_STATE_DIM};
@@ -181,9 +181,21 @@ impl GraspEnv {
         Ok(())
     }
 
-    /// The label's initial state, with the reference's noise when `rng` is given.
+    /// Coordinate `k` (≥ 6, rad) of the fingers an episode starts with, before noise.
+    fn initial_finger(&self, k: usize) -> f64 {
+        match self.config.initial_fingers {
+            InitialFingers::Label => self.label.initial_qpos[k],
+            InitialFingers::Flat => 0.0,
+        }
+    }
+
+    /// The label's initial state (fingers per `task.initial_fingers`), with the reference's
+    /// noise when `rng` is given.
     fn reset_to_start(&mut self, rng: Option<&mut Xorshift>) -> Result<(), SimError> {
         let mut init = self.label.initial_qpos.clone();
+        for (k, v) in init.iter_mut().enumerate().skip(6) {
+            *v = self.initial_finger(k);
+        }
         if let Some(rng) = rng {
             let c = &self.config;
             init[0] += (rng.uniform() * 2.0 - 1.0) * c.reset_noise_xy;
@@ -322,7 +334,7 @@ impl GraspEnv {
         for (k, v) in a.iter_mut().enumerate().skip(6) {
             let error = if approaching {
                 let open = match self.config.expert_approach_fingers {
-                    ExpertApproach::Start => self.label.initial_qpos[k],
+                    ExpertApproach::Start => self.initial_finger(k),
                     ExpertApproach::Flat => 0.0,
                 };
                 open - self.state.q[k]

@@ -129,6 +129,26 @@ pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<Zoo>> {
     Ok((!objects.is_empty() || shared.is_some()).then_some(Zoo { objects, shared }))
 }
 
+/// The policy a run on object `object` starts from when `--from` names `from`: when `from` is
+/// a zoo, its policy for that object (its own, else the shared one); otherwise `from` itself.
+pub fn warm_start_policy(from: &Path, object: Option<u32>) -> anyhow::Result<PathBuf> {
+    let Some(zoo) = zoo_policies(from)? else {
+        return Ok(from.to_path_buf());
+    };
+    let id = object.ok_or_else(|| {
+        anyhow::anyhow!(
+            "--from {}: a zoo holds one policy per object; give --object (or --shard) to say              whose to start from",
+            from.display()
+        )
+    })?;
+    zoo.policy_for(id).map(Path::to_path_buf).ok_or_else(|| {
+        anyhow::anyhow!(
+            "--from {}: the zoo has no policy for object {id} (and no {SHARED_POLICY_DIR}/)",
+            from.display()
+        )
+    })
+}
+
 /// The labels (positions in the evaluated list) one policy acts on, with its config.
 pub struct PolicyGroup {
     /// The policy (None: the GT+PD / GT+IK baseline).
