@@ -351,3 +351,67 @@ fn contact_settings_control_how_penetration_is_resolved() {
     assert!((parsed.contact.max_corrective_velocity - 3.0).abs() < 1e-6);
     assert!((parsed.contact.allowed_penetration - 0.005).abs() < 1e-6);
 }
+
+/// `sim.contact.push_hand_out_of_table = false` (the reference's ERP 0 for the table) leaves a
+/// hand placed 3 cm into the table (its lowest keypoint) where it is, where rapier's push-out
+/// lifts it out; a config written before the setting existed pushes it out.
+#[test]
+fn a_hand_inside_the_table_stays_there_without_the_push_out() {
+    let model = HandModel::builtin_mano();
+    let mut base = palm_up_base();
+    let lowest = |w: &HandWorld| {
+        w.keypoints()
+            .iter()
+            .map(|p| p.z)
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut w = HandWorld::new(&model, SimConfig::default()).unwrap();
+    w.reset(
+        &base,
+        &HandState {
+            q: vec![0.0; 51],
+            qd: vec![0.0; 51],
+        },
+        None,
+    )
+    .unwrap();
+    // Sink the hand so that its lowest keypoint is 3 cm below the table top.
+    base.translation.vector.z += TABLE_TOP_Z - 0.03 - lowest(&w);
+    let rise = |push: bool| {
+        let mut w = HandWorld::new(
+            &model,
+            SimConfig {
+                contact: ContactSolverConfig {
+                    push_hand_out_of_table: push,
+                    ..ContactSolverConfig::default()
+                },
+                ..SimConfig::default()
+            },
+        )
+        .unwrap();
+        let state = HandState {
+            q: vec![0.0; 51],
+            qd: vec![0.0; 51],
+        };
+        w.reset(&base, &state, None).unwrap();
+        let start = lowest(&w);
+        for _ in 0..10 {
+            w.step_control().unwrap();
+        }
+        lowest(&w) - start
+    };
+    let pushed = rise(true);
+    let stayed = rise(false);
+    assert!(pushed > 0.02, "push-out lifts the hand: {pushed} m");
+    assert!(
+        stayed.abs() < 0.002,
+        "without it the hand stays: {stayed} m"
+    );
+    assert!(ContactSolverConfig::default().push_hand_out_of_table);
+    let mut old = serde_json::to_value(ContactSolverConfig::default()).unwrap();
+    old.as_object_mut()
+        .unwrap()
+        .remove("push_hand_out_of_table");
+    let parsed: ContactSolverConfig = serde_json::from_value(old).unwrap();
+    assert!(parsed.push_hand_out_of_table);
+}

@@ -78,6 +78,11 @@ pub struct ContactSolverConfig {
     pub damping_ratio: f64,
     /// Distance at which speculative contacts are generated (m; rapier default 0.02).
     pub prediction_distance: f64,
+    /// Whether a hand link inside the table is pushed out (rapier's behaviour, and that of every
+    /// config written before this setting existed). `false` follows the reference's
+    /// `world_->setERP(0.0)` for the table: the link is kept from going deeper, not ejected
+    /// (`sim::world::table_contact`).
+    pub push_hand_out_of_table: bool,
 }
 
 impl Default for ContactSolverConfig {
@@ -92,6 +97,7 @@ impl Default for ContactSolverConfig {
             natural_frequency: decimal(p.contact_softness.natural_frequency),
             damping_ratio: decimal(p.contact_softness.damping_ratio),
             prediction_distance: decimal(p.normalized_prediction_distance),
+            push_hand_out_of_table: true,
         }
     }
 }
@@ -104,11 +110,14 @@ impl ContactSolverConfig {
     /// ≈ 1,200 N/m. Measured (`docs/RESULTS.md`, GT+PD calibration, 2026-12-15): at 40 Hz GT+PD
     /// holds 0.351 / 0.416 (DexYCB MC train / test), 0.253 / 0.295 (GraspTTA), 0.711 / 0.700
     /// (HO3D ContactOpt) against the paper's 0.31 / 0.35, 0.25 / 0.24, 0.67 / 0.60, in the
-    /// paper's order; at 100 Hz the MC labels hold 0.423 / 0.480, at 30 Hz 0.279.
+    /// paper's order; at 100 Hz the MC labels hold 0.423 / 0.480, at 30 Hz 0.279. A hand inside
+    /// the table stays there (`push_hand_out_of_table` false, the reference's ERP 0), which lets
+    /// the synthesised labels' hands, started below the table top, reach their grasps.
     pub fn calibrated() -> Self {
         Self {
             natural_frequency: 40.0,
             damping_ratio: 5.0,
+            push_hand_out_of_table: false,
             ..Self::default()
         }
     }

@@ -18,6 +18,7 @@ use crate::sim::rotation::{euler_rate_map, euler_xyz_to_quat};
 mod pd;
 mod readback;
 mod step;
+mod table_contact;
 
 use crate::sim::config::{PdGains, SimConfig};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -146,6 +147,8 @@ pub struct HandWorld {
     kin: Kinematics,
     table: RigidBodyHandle,
     table_collider: ColliderHandle,
+    /// Leaves the hand inside the table when the config says so (the table collider's hook).
+    table_hook: table_contact::HandStaysInTable,
     object: Option<ObjectHandles>,
     collider_part: HashMap<ColliderHandle, usize>,
     targets: Vec<f64>,
@@ -211,6 +214,11 @@ impl HandWorld {
             .friction(config.friction as f32)
             .restitution(config.restitution as f32)
             .collision_groups(static_groups)
+            .active_hooks(if config.contact.push_hand_out_of_table {
+                ActiveHooks::empty()
+            } else {
+                ActiveHooks::MODIFY_SOLVER_CONTACTS
+            })
             .build(),
             table,
             &mut st.bodies,
@@ -254,6 +262,9 @@ impl HandWorld {
             kin: Kinematics::new(model),
             table,
             table_collider,
+            table_hook: table_contact::HandStaysInTable {
+                table: table_collider,
+            },
             object: None,
             collider_part,
             targets: vec![0.0; num_dofs],

@@ -34,7 +34,7 @@ impl HandWorld {
             &mut st.multibody_joints,
             &mut st.soft_bodies,
             &mut self.ccd,
-            &(),
+            &self.table_hook,
             &(),
         );
     }
