@@ -8,8 +8,7 @@ use crate::rl::checkpoint::read_json;
 use crate::run::config::TrainConfig;
 use crate::run::evaluate::{stability_test, EvalInputs, StabilityRequest};
 use crate::run::labels::load_labels;
-use crate::run::run_dir::RunInputs;
-use anyhow::Context;
+use crate::run::run_dir::{numbered_checkpoints, RunInputs};
 use std::path::{Path, PathBuf};
 
 /// One checkpoint's stability-test success.
@@ -27,31 +26,6 @@ pub struct CheckpointScore {
     pub test_success: Option<f64>,
 }
 
-/// The numbered checkpoints of the run in `run`, by iteration.
-pub fn numbered_checkpoints(run: &Path) -> anyhow::Result<Vec<(usize, PathBuf)>> {
-    let dir = run.join("checkpoints");
-    let mut found: Vec<(usize, PathBuf)> = std::fs::read_dir(&dir)
-        .with_context(|| format!("{}: cannot list the run's checkpoints", dir.display()))?
-        .filter_map(Result::ok)
-        .filter_map(|e| {
-            let name = e.file_name().to_str()?.to_string();
-            let n = name
-                .strip_prefix("iter_")?
-                .strip_suffix(".json")?
-                .parse()
-                .ok()?;
-            Some((n, e.path()))
-        })
-        .collect();
-    found.sort();
-    anyhow::ensure!(
-        !found.is_empty(),
-        "{}: no numbered checkpoints (iter_NNNNN.json) to choose from",
-        dir.display()
-    );
-    Ok(found)
-}
-
 /// Evaluates every numbered checkpoint of the run in `run` with the stability test on the
 /// run's training labels (its `run.json`: file and object) and, with `test_labels`, on that
 /// file's labels of the same object; `threads` environment threads. `progress(i, n)` is called
@@ -67,7 +41,12 @@ pub fn score_checkpoints(
     let cfg = TrainConfig::read(&run.join("config.json"))?;
     let labels = load_labels(&inputs.labels, inputs.object, inputs.objects.as_deref())?;
     let steps_per_iteration = (labels.len() * cfg.envs_per_label * cfg.task.episode_steps()) as u64;
-    let checkpoints = numbered_checkpoints(run)?;
+    let checkpoints = numbered_checkpoints(&run.join("checkpoints"))?;
+    anyhow::ensure!(
+        !checkpoints.is_empty(),
+        "{}: no numbered checkpoints (checkpoints/iter_NNNNN.json) to choose from",
+        run.display()
+    );
     let success = |policy: &Path, labels: &Path| -> anyhow::Result<f64> {
         let request = StabilityRequest {
             inputs: EvalInputs {

@@ -129,17 +129,7 @@ pub fn newest_checkpoint(
     act_dim: usize,
 ) -> anyhow::Result<(PathBuf, Checkpoint<Vec<Xorshift>>)> {
     let mut candidates = vec![dir.join("latest.json")];
-    let mut numbered: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("{}: cannot list the run's checkpoints", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("iter_") && n.ends_with(".json"))
-        })
-        .collect();
-    numbered.sort();
-    candidates.extend(numbered.into_iter().rev());
+    candidates.extend(numbered_checkpoints(dir)?.into_iter().rev().map(|(_, p)| p));
     let mut problems = Vec::new();
     for path in candidates {
         if !path.exists() {
@@ -177,6 +167,26 @@ pub fn newest_checkpoint(
         dir.display(),
         problems.join("; ")
     )
+}
+
+/// The numbered checkpoints (`iter_NNNNN.json`) in a run's checkpoint folder `dir`, by
+/// iteration.
+pub fn numbered_checkpoints(dir: &Path) -> anyhow::Result<Vec<(usize, PathBuf)>> {
+    let mut found: Vec<(usize, PathBuf)> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list the run's checkpoints", dir.display()))?
+        .filter_map(Result::ok)
+        .filter_map(|e| {
+            let name = e.file_name().to_str()?.to_string();
+            let n = name
+                .strip_prefix("iter_")?
+                .strip_suffix(".json")?
+                .parse()
+                .ok()?;
+            Some((n, e.path()))
+        })
+        .collect();
+    found.sort();
+    Ok(found)
 }
 
 /// Makes `out` a run directory holding one checkpoint of a run, so that a chosen iteration
