@@ -41,6 +41,8 @@ pub fn score_checkpoints(
     let cfg = TrainConfig::read(&run.join("config.json"))?;
     let labels = load_labels(&inputs.labels, inputs.object, inputs.objects.as_deref())?;
     let steps_per_iteration = (labels.len() * cfg.envs_per_label * cfg.task.episode_steps()) as u64;
+    // The meshes' directory, as `eval` finds it when the run recorded none.
+    let data = inputs.data.clone().or_else(crate::data::default_data_dir);
     let checkpoints = numbered_checkpoints(&run.join("checkpoints"))?;
     anyhow::ensure!(
         !checkpoints.is_empty(),
@@ -52,7 +54,7 @@ pub fn score_checkpoints(
             inputs: EvalInputs {
                 policy: policy.to_path_buf(),
                 labels: labels.to_path_buf(),
-                data: inputs.data.clone(),
+                data: data.clone(),
                 object: inputs.object,
                 label: None,
                 objects: inputs.objects.clone(),
