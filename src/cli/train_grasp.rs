@@ -129,12 +129,9 @@ fn prepare(
     let mut inputs = RunInputs::new(Some(&labels), args.object, args.data.as_deref());
     inputs.objects = args.objects.as_deref().map(absolute);
     create_run_dir(&dir, &cfg, &inputs)?;
-    let from = args
-        .from
-        .as_deref()
-        .map(|f| warm_start_policy(f, args.object))
-        .transpose()?;
-    let start = Start::Fresh { from };
+    let start = Start::Fresh {
+        from: warm_start_policy(args.from.as_deref(), args.object)?,
+    };
     Ok((dir, cfg, inputs, start))
 }
 
@@ -228,11 +225,7 @@ fn train_shard(
     for run in runs {
         let mut inputs = RunInputs::new(Some(&labels), Some(run.object), args.data.as_deref());
         inputs.objects = args.objects.as_deref().map(absolute);
-        let from = args
-            .from
-            .as_deref()
-            .map(|f| warm_start_policy(f, Some(run.object)))
-            .transpose()?;
+        let from = warm_start_policy(args.from.as_deref(), Some(run.object))?;
         let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, from)?;
         train_run(&run.dir, cfg, &inputs, threads, start, command)?;
     }

@@ -129,24 +129,33 @@ pub fn zoo_policies(dir: &Path) -> anyhow::Result<Option<Zoo>> {
     Ok((!objects.is_empty() || shared.is_some()).then_some(Zoo { objects, shared }))
 }
 
-/// The policy a run on object `object` starts from when `--from` names `from`: when `from` is
-/// a zoo, its policy for that object (its own, else the shared one); otherwise `from` itself.
-pub fn warm_start_policy(from: &Path, object: Option<u32>) -> anyhow::Result<PathBuf> {
+/// The policy a run on object `object` starts from when `--from` names `from` (none without
+/// it): when `from` is a zoo, its policy for that object (its own, else the shared one);
+/// otherwise `from` itself.
+pub fn warm_start_policy(
+    from: Option<&Path>,
+    object: Option<u32>,
+) -> anyhow::Result<Option<PathBuf>> {
+    let Some(from) = from else {
+        return Ok(None);
+    };
     let Some(zoo) = zoo_policies(from)? else {
-        return Ok(from.to_path_buf());
+        return Ok(Some(from.to_path_buf()));
     };
     let id = object.ok_or_else(|| {
         anyhow::anyhow!(
-            "--from {}: a zoo holds one policy per object; give --object (or --shard) to say              whose to start from",
+            "--from {}: a zoo holds one policy per object; give --object (or --shard) to say \
+             whose to start from",
             from.display()
         )
     })?;
-    zoo.policy_for(id).map(Path::to_path_buf).ok_or_else(|| {
+    let policy = zoo.policy_for(id).ok_or_else(|| {
         anyhow::anyhow!(
             "--from {}: the zoo has no policy for object {id} (and no {SHARED_POLICY_DIR}/)",
             from.display()
         )
-    })
+    })?;
+    Ok(Some(policy.to_path_buf()))
 }
 
 /// The labels (positions in the evaluated list) one policy acts on, with its config.
