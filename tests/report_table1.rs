@@ -17,7 +17,7 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
             "report",
             "table1",
             "--sets",
-            "mc,img",
+            "mc,syn",
             "--methods",
             "pd,ours",
         ])
@@ -38,7 +38,7 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
         "{table}"
     );
     assert!(
-        table.contains("no zoo at assets/pretrained/ho3d-img"),
+        table.contains("no zoo at assets/pretrained/dexycb-syn"),
         "{table}"
     );
     let rows: serde_json::Value =
