@@ -147,8 +147,6 @@ pub struct HandWorld {
     kin: Kinematics,
     table: RigidBodyHandle,
     table_collider: ColliderHandle,
-    /// Leaves the hand inside the table when the config says so (the table collider's hook).
-    table_hook: table_contact::HandStaysInTable,
     object: Option<ObjectHandles>,
     collider_part: HashMap<ColliderHandle, usize>,
     targets: Vec<f64>,
@@ -262,9 +260,6 @@ impl HandWorld {
             kin: Kinematics::new(model),
             table,
             table_collider,
-            table_hook: table_contact::HandStaysInTable {
-                table: table_collider,
-            },
             object: None,
             collider_part,
             targets: vec![0.0; num_dofs],

@@ -1,6 +1,7 @@
 //! Stepping the world: one control step of physics steps with PD control, the finiteness
 //! check, and the contact report of the hand's contact links against the object and the table.
 
+use super::table_contact::HandStaysInTable;
 use super::{ContactReport, HandWorld, SimError};
 use rapier3d::prelude::*;
 
@@ -20,6 +21,10 @@ impl HandWorld {
     }
 
     pub(super) fn step_physics(&mut self) {
+        // Called only for the table's pairs, and only when its collider enables the hook.
+        let table_hook = HandStaysInTable {
+            table: self.table_collider,
+        };
         let st = &mut self.state;
         let gravity = Vector::new(0.0, 0.0, -self.config.gravity as f32);
         self.pipeline.step(
@@ -34,7 +39,7 @@ impl HandWorld {
             &mut st.multibody_joints,
             &mut st.soft_bodies,
             &mut self.ccd,
-            &self.table_hook,
+            &table_hook,
             &(),
         );
     }
