@@ -365,16 +365,12 @@ fn a_hand_inside_the_table_stays_there_without_the_push_out() {
             .map(|p| p.z)
             .fold(f64::INFINITY, f64::min)
     };
+    let rest = HandState {
+        q: vec![0.0; 51],
+        qd: vec![0.0; 51],
+    };
     let mut w = HandWorld::new(&model, SimConfig::default()).unwrap();
-    w.reset(
-        &base,
-        &HandState {
-            q: vec![0.0; 51],
-            qd: vec![0.0; 51],
-        },
-        None,
-    )
-    .unwrap();
+    w.reset(&base, &rest, None).unwrap();
     // Sink the hand so that its lowest keypoint is 3 cm below the table top.
     base.translation.vector.z += TABLE_TOP_Z - 0.03 - lowest(&w);
     let rise = |push: bool| {
@@ -389,11 +385,7 @@ fn a_hand_inside_the_table_stays_there_without_the_push_out() {
             },
         )
         .unwrap();
-        let state = HandState {
-            q: vec![0.0; 51],
-            qd: vec![0.0; 51],
-        };
-        w.reset(&base, &state, None).unwrap();
+        w.reset(&base, &rest, None).unwrap();
         let start = lowest(&w);
         for _ in 0..10 {
             w.step_control().unwrap();

@@ -5,11 +5,13 @@ mod cli_run;
 mod common;
 use cli_run::{dgrasp, dgrasp_ok};
 use common::copy_dir;
+use std::ffi::{OsStr, OsString};
 use std::path::Path;
 
-/// A one-iteration run on the demo box (object 101) from `from`, in `out`.
-fn train_from(from: &Path, out: &Path, object: &str, iterations: &str) -> std::process::Output {
-    dgrasp([
+/// The arguments of a short run on demo object `object` from `from`, in `out`, with a
+/// checkpoint every iteration.
+fn train_from(from: &Path, out: &Path, object: &str, iterations: &str) -> Vec<OsString> {
+    [
         "train-grasp".as_ref(),
         "--from".as_ref(),
         from.as_os_str(),
@@ -27,7 +29,9 @@ fn train_from(from: &Path, out: &Path, object: &str, iterations: &str) -> std::p
         "checkpoint_every=1".as_ref(),
         "--out".as_ref(),
         out.as_os_str(),
-    ])
+    ]
+    .map(OsStr::to_os_string)
+    .to_vec()
 }
 
 #[test]
@@ -36,21 +40,15 @@ fn a_zoo_as_warm_start_gives_each_object_its_own_entry() {
     let zoo = tmp.path().join("zoo");
     let demo = Path::new("assets/pretrained/demo");
     copy_dir(demo, &zoo.join("101_demo_box"));
-    let by_zoo = train_from(&zoo, &tmp.path().join("by_zoo"), "101", "1");
-    assert!(
-        by_zoo.status.success(),
-        "{}",
-        String::from_utf8_lossy(&by_zoo.stderr)
-    );
-    let by_entry = train_from(demo, &tmp.path().join("by_entry"), "101", "1");
-    assert!(by_entry.status.success());
+    dgrasp_ok(train_from(&zoo, &tmp.path().join("by_zoo"), "101", "1"));
+    dgrasp_ok(train_from(demo, &tmp.path().join("by_entry"), "101", "1"));
     assert_eq!(
         std::fs::read(tmp.path().join("by_zoo/policy.json")).unwrap(),
         std::fs::read(tmp.path().join("by_entry/policy.json")).unwrap(),
         "starting from the zoo is starting from the object's entry"
     );
     // An object the zoo has no policy for, and no object at all, are refused by name.
-    let missing = train_from(&zoo, &tmp.path().join("missing"), "102", "1");
+    let missing = dgrasp(train_from(&zoo, &tmp.path().join("missing"), "102", "1"));
     let err = String::from_utf8_lossy(&missing.stderr);
     assert!(
         !missing.status.success() && err.contains("no policy for object 102"),
@@ -76,12 +74,12 @@ fn a_zoo_as_warm_start_gives_each_object_its_own_entry() {
 fn pick_checkpoint_best_takes_the_checkpoint_that_held_most_training_labels() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    let out = train_from(Path::new("assets/pretrained/demo"), &run, "101", "2");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    dgrasp_ok(train_from(
+        Path::new("assets/pretrained/demo"),
+        &run,
+        "101",
+        "2",
+    ));
     let entry = tmp.path().join("entry");
     dgrasp_ok([
         "pick-checkpoint".as_ref(),
