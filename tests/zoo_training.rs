@@ -5,6 +5,7 @@ mod cli_run;
 mod common;
 use cli_run::{dgrasp, dgrasp_ok};
 use common::copy_dir;
+use dgrasp::run::policy::load_policy;
 use std::ffi::{OsStr, OsString};
 use std::path::Path;
 
@@ -47,6 +48,10 @@ fn a_zoo_as_warm_start_gives_each_object_its_own_entry() {
         std::fs::read(tmp.path().join("by_entry/policy.json")).unwrap(),
         "starting from the zoo is starting from the object's entry"
     );
+    // The start is written as checkpoint 0: the entry's networks before any update.
+    let (start, _) = load_policy(&tmp.path().join("by_zoo/checkpoints/iter_00000.json")).unwrap();
+    let (entry, _) = load_policy(demo).unwrap();
+    assert_eq!(start.params, entry.params);
     // An object the zoo has no policy for, and no object at all, are refused by name.
     let missing = dgrasp(train_from(&zoo, &tmp.path().join("missing"), "102", "1"));
     let err = String::from_utf8_lossy(&missing.stderr);
@@ -96,11 +101,11 @@ fn pick_checkpoint_best_takes_the_checkpoint_that_held_most_training_labels() {
         .skip(1)
         .map(|l| l.split(',').collect())
         .collect();
-    assert_eq!(rows.len(), 2, "{csv}");
+    // The run's start (iteration 0) is a candidate beside its two trained checkpoints.
+    assert_eq!(rows.len(), 3, "{csv}");
     // Each row's training success is the stability test's on the run's labels.
     let mut held = Vec::new();
-    for (i, row) in rows.iter().enumerate() {
-        let iteration = i + 1;
+    for (iteration, row) in rows.iter().enumerate() {
         assert_eq!(row[0], iteration.to_string());
         assert_eq!(
             row[1],
@@ -127,7 +132,9 @@ fn pick_checkpoint_best_takes_the_checkpoint_that_held_most_training_labels() {
         assert_eq!(row[3], "nan");
         held.push(success);
     }
-    let want = if held[0] > held[1] { 1 } else { 2 };
+    // The most held, the later on ties.
+    let best = held.iter().cloned().fold(f64::MIN, f64::max);
+    let want = held.iter().rposition(|&h| h == best).unwrap();
     let picked: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(entry.join("checkpoints/latest.json")).unwrap(),
     )

@@ -6,6 +6,7 @@
 //! `total.label_intersection_volume_cm3` at the label pose, `total.n_labels`; per object the same;
 //! `successful_labels`; `per_label`).
 
+use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
 use crate::data::episode::EpisodeRecord;
 use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
@@ -25,21 +26,8 @@ pub struct EvalArgs {
     /// (holding `policy.json` and `config.json`), or a `policy.json`/checkpoint file inside one.
     #[arg(long)]
     policy: PathBuf,
-    /// Label file (npz or pkl), or a label file of the data directory by its short name
-    /// (`dexycb_test_labels`, `contact_opt_test`; `dgrasp data check` lists them); default: the
-    /// built-in demo set.
-    #[arg(long)]
-    labels: Option<PathBuf>,
-    /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
-    #[arg(long)]
-    data: Option<PathBuf>,
-    /// A JSON file of extra objects the labels may refer to (`{"objects": [{id, name, mass,
-    /// collision, dims, mesh}]}`, e.g. one's own OBJ meshes; as for `labels check`).
-    #[arg(long)]
-    objects: Option<PathBuf>,
-    /// Evaluate the labels of this object id only.
-    #[arg(long)]
-    object: Option<u32>,
+    #[command(flatten)]
+    source: LabelSource,
     /// Evaluate this label only (its index in the file).
     #[arg(long)]
     label: Option<usize>,
@@ -139,10 +127,11 @@ pub struct RolloutArgs {
 pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
     run(EvalArgs {
         policy: a.policy,
-        labels: a.labels,
-        data: a.data,
-        object: None,
-        objects: None,
+        source: LabelSource {
+            labels: a.labels,
+            data: a.data,
+            ..LabelSource::default()
+        },
         label: Some(a.label),
         json: None,
         threads: Some(1),
@@ -164,8 +153,8 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
 
 /// Runs `dgrasp eval`.
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
-    let data = a.data.clone().or_else(crate::data::default_data_dir);
-    let labels_path = crate::run::labels::label_file(a.labels.as_deref(), data.as_deref())?;
+    let data = a.source.data_dir();
+    let labels_path = a.source.label_file()?;
     let shard = match &a.shard {
         Some(spec) => Some(Shard::parse(spec, a.shard_order, |k| {
             std::env::var(k).ok()
@@ -179,9 +168,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         policy: a.policy.clone(),
         labels: labels_path,
         data: data.clone(),
-        object: a.object,
+        object: a.source.object,
         label: a.label,
-        objects: a.objects.clone(),
+        objects: a.source.objects.clone(),
         sets: a.sets.clone(),
         threads: crate::cli::threads_or_all(a.threads),
         batch: a.batch,

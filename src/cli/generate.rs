@@ -3,6 +3,7 @@
 //! written as a sequence (episode npz, GraspXL's layout, JSON), resumable and shardable, with
 //! an index.
 
+use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
 use crate::data::data_dir::resolve_motion_targets;
 use crate::data::labels::GraspLabel;
@@ -29,19 +30,8 @@ pub struct GenerateArgs {
     /// per-object policies.
     #[arg(long)]
     policy: PathBuf,
-    /// Label file (a path or a short name of the data directory; default: the demo labels).
-    #[arg(long)]
-    labels: Option<PathBuf>,
-    /// Reference data directory (meshes, `easy`/`hard`; default DGRASP_DATA or ../shared/data).
-    #[arg(long)]
-    data: Option<PathBuf>,
-    /// A JSON file of extra objects the labels may refer to (`{"objects": [{id, name, mass,
-    /// collision, dims, mesh}]}`, e.g. one's own OBJ meshes; as for `labels check`).
-    #[arg(long)]
-    objects: Option<PathBuf>,
-    /// Only this object's labels.
-    #[arg(long)]
-    object: Option<u32>,
+    #[command(flatten)]
+    source: LabelSource,
     /// Goal space: `easy` or `hard` (targets drawn from the release's `motion_eval_dict_*`), a
     /// motion-target file (npz/pkl with `target_pos`, `ang_noise`), or `ranges` (uniform in
     /// `--position-min/max` and `--angle-min/max`).
@@ -116,10 +106,14 @@ struct Work {
 /// Runs `dgrasp generate`.
 pub fn run(a: GenerateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.per_label >= 1, "--per-label: expected at least 1");
-    let data = a.data.clone().or_else(crate::data::default_data_dir);
-    let labels_path = crate::run::labels::label_file(a.labels.as_deref(), data.as_deref())?;
-    let (file_index, labels) =
-        load_label_selection(&labels_path, a.object, None, a.objects.as_deref())?;
+    let data = a.source.data_dir();
+    let labels_path = a.source.label_file()?;
+    let (file_index, labels) = load_label_selection(
+        &labels_path,
+        a.source.object,
+        None,
+        a.source.objects.as_deref(),
+    )?;
     let shard = match &a.shard {
         Some(spec) => Some(Shard::parse(spec, a.shard_order, |k| {
             std::env::var(k).ok()

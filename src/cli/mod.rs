@@ -6,6 +6,7 @@ mod eval;
 mod generate;
 mod hand;
 mod import_policy;
+mod label_source;
 mod labels;
 mod merge;
 mod pick_checkpoint;

@@ -18,9 +18,9 @@ pub struct PickCheckpointArgs {
     /// The new policy directory (must not hold a `policy.json`).
     #[arg(long)]
     out: PathBuf,
-    /// Evaluate every numbered checkpoint of the run with the stability test on the run's own
-    /// training labels and pick the one that held most (the later on ties); their figures go to
-    /// `OUT/checkpoint_success.csv`.
+    /// Evaluate every numbered checkpoint of the run (a fresh run's start is `iter_00000.json`)
+    /// with the stability test on the run's own training labels and pick the one that held most
+    /// (the later on ties); their figures go to `OUT/checkpoint_success.csv`.
     #[arg(long)]
     best: bool,
     /// With `--best`: also evaluate each checkpoint on this label file's labels of the run's

@@ -2,6 +2,7 @@
 //! [`crate::run::train`]); writes the run dir (config, checkpoints, policy, metrics, TensorBoard
 //! events) and prints one line per iteration.
 
+use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
 use crate::run::config::TrainConfig;
 use crate::run::metrics::IterationMetrics;
@@ -14,21 +15,8 @@ use std::path::{Path, PathBuf};
 /// Arguments of `dgrasp train-grasp`.
 #[derive(clap::Args, Debug)]
 pub struct TrainGraspArgs {
-    /// Label file (npz or pkl), or a label file of the data directory by its short name
-    /// (`dexycb_test_labels`, `contact_opt_test`; `dgrasp data check` lists them); default: the
-    /// built-in demo set.
-    #[arg(long)]
-    labels: Option<PathBuf>,
-    /// Reference data directory (meshes; default DGRASP_DATA or ../shared/data).
-    #[arg(long)]
-    data: Option<PathBuf>,
-    /// A JSON file of extra objects the labels may refer to (`{"objects": [{id, name, mass,
-    /// collision, dims, mesh}]}`, e.g. one's own OBJ meshes; as for `labels check`).
-    #[arg(long)]
-    objects: Option<PathBuf>,
-    /// Train on the labels of this object id only.
-    #[arg(long)]
-    object: Option<u32>,
+    #[command(flatten)]
+    source: LabelSource,
     /// PPO iterations (overrides the config).
     #[arg(long)]
     iterations: Option<usize>,
@@ -90,10 +78,10 @@ fn refuse_resume_conflicts(args: &TrainGraspArgs) -> anyhow::Result<()> {
         ("--config", args.config.is_some()),
         ("--seed", args.seed.is_some()),
         ("--envs-per-label", args.envs_per_label.is_some()),
-        ("--labels", args.labels.is_some()),
-        ("--object", args.object.is_some()),
-        ("--data", args.data.is_some()),
-        ("--objects", args.objects.is_some()),
+        ("--labels", args.source.labels.is_some()),
+        ("--object", args.source.object.is_some()),
+        ("--data", args.source.data.is_some()),
+        ("--objects", args.source.objects.is_some()),
         ("--out", args.out.is_some()),
         ("--from", args.from.is_some()),
     ]
@@ -125,12 +113,16 @@ fn prepare(
     }
     let cfg = fresh_config(args, preset)?;
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
-    let labels = label_file(args)?;
-    let mut inputs = RunInputs::new(Some(&labels), args.object, args.data.as_deref());
-    inputs.objects = args.objects.as_deref().map(absolute);
+    let labels = args.source.label_file()?;
+    let mut inputs = RunInputs::new(
+        Some(&labels),
+        args.source.object,
+        args.source.data.as_deref(),
+    );
+    inputs.objects = args.source.objects.as_deref().map(absolute);
     create_run_dir(&dir, &cfg, &inputs)?;
     let start = Start::Fresh {
-        from: warm_start_policy(args.from.as_deref(), args.object)?,
+        from: warm_start_policy(args.from.as_deref(), args.source.object)?,
     };
     Ok((dir, cfg, inputs, start))
 }
@@ -139,13 +131,6 @@ fn prepare(
 /// anywhere).
 fn absolute(path: &Path) -> PathBuf {
     std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf())
-}
-
-/// The label file of a new run: `--labels` (a path, or a short name looked up in the data
-/// directory), default the built-in demo labels.
-fn label_file(args: &TrainGraspArgs) -> anyhow::Result<PathBuf> {
-    let data = args.data.clone().or_else(crate::data::default_data_dir);
-    crate::run::labels::label_file(args.labels.as_deref(), data.as_deref())
 }
 
 /// The config of a new run: `--config` or the built-in one, the preset and `--set` overrides,
@@ -189,7 +174,7 @@ fn train_shard(
 ) -> anyhow::Result<()> {
     for (flag, given) in [
         ("--resume", args.resume.is_some()),
-        ("--object", args.object.is_some()),
+        ("--object", args.source.object.is_some()),
     ] {
         anyhow::ensure!(
             !given,
@@ -204,8 +189,8 @@ fn train_shard(
     })?;
     let shard = Shard::parse(spec, args.shard_order, |k| std::env::var(k).ok())?;
     let cfg = fresh_config(args, preset)?;
-    let labels = label_file(args)?;
-    let runs = object_runs(&labels, args.objects.as_deref(), root, &shard)?;
+    let labels = args.source.label_file()?;
+    let runs = object_runs(&labels, args.source.objects.as_deref(), root, &shard)?;
     eprintln!(
         "{command}: shard {}/{} ({}) of the objects of {}: {}",
         shard.index,
@@ -223,8 +208,9 @@ fn train_shard(
     );
     let threads = crate::cli::threads_or_all(args.threads);
     for run in runs {
-        let mut inputs = RunInputs::new(Some(&labels), Some(run.object), args.data.as_deref());
-        inputs.objects = args.objects.as_deref().map(absolute);
+        let mut inputs =
+            RunInputs::new(Some(&labels), Some(run.object), args.source.data.as_deref());
+        inputs.objects = args.source.objects.as_deref().map(absolute);
         let from = warm_start_policy(args.from.as_deref(), Some(run.object))?;
         let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, from)?;
         train_run(&run.dir, cfg, &inputs, threads, start, command)?;

@@ -26,7 +26,7 @@ pub struct TrainConfig {
     pub envs_per_label: usize,
     /// PPO iterations.
     pub iterations: usize,
-    /// Checkpoint every K iterations (and at the end).
+    /// Checkpoint every K iterations (and at the end; a fresh run also writes its start, 0).
     pub checkpoint_every: usize,
     /// Run the stability test on the training labels every K iterations (0: only at the end).
     pub eval_every: usize,

@@ -78,7 +78,8 @@ struct Collected {
 
 impl Trainer {
     /// Opens the run in `dir` (created by [`crate::run::run_dir::create_run_dir`] for a fresh
-    /// run) with `cfg` and `inputs`, its environments on `threads` threads.
+    /// run) with `cfg` and `inputs`, its environments on `threads` threads. A fresh run writes
+    /// its start as checkpoint `iter_00000.json`.
     pub fn open(
         dir: &Path,
         cfg: TrainConfig,
@@ -112,7 +113,7 @@ impl Trainer {
             }
         };
         truncate_csv(&dir.join("metrics.csv"), learner.iteration)?;
-        Ok(Self {
+        let trainer = Self {
             protocol: cfg.stability_protocol()?,
             events: EventWriter::open(&dir.join("events"), learner.iteration)?,
             cfg,
@@ -125,7 +126,13 @@ impl Trainer {
             labels: labels.len(),
             iteration: learner.iteration,
             env_steps: learner.env_steps,
-        })
+        };
+        if matches!(start, Start::Fresh { .. }) {
+            // The start is a candidate too: `pick-checkpoint --best` weighs it against the
+            // trained checkpoints (a warm start may hold more than what training made of it).
+            trainer.checkpoint()?;
+        }
+        Ok(trainer)
     }
 
     /// The learner's role; for a learned ψ the frozen grasp policy is read (from `--from`, or
