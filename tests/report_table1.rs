@@ -4,6 +4,7 @@
 mod cli_run;
 mod common;
 use cli_run::dgrasp_ok;
+use std::path::Path;
 
 #[test]
 fn table1_rows_are_the_evaluations_of_their_policies() {
@@ -12,6 +13,13 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let json = tmp.path().join("t1.json");
+    // A zoo root with the MC zoo's tomato-can entry only: SYN has no zoo there.
+    let zoos = tmp.path().join("zoos");
+    let entry = "dexycb-mc/4_005_tomato_soup_can";
+    common::copy_dir(
+        &Path::new("assets/pretrained").join(entry),
+        &zoos.join(entry),
+    );
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_dgrasp"))
         .args([
             "report",
@@ -23,6 +31,8 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
         ])
         .args(["--object", "4", "--threads", "1", "--data"])
         .arg(&data)
+        .arg("--zoo-root")
+        .arg(&zoos)
         .arg("--json")
         .arg(&json)
         .output()
@@ -37,10 +47,8 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
         table.contains("| DexYCB MC | ours | 0.762 / 0.250 | 0.70 / 0.63 |"),
         "{table}"
     );
-    assert!(
-        table.contains("no zoo at assets/pretrained/dexycb-syn"),
-        "{table}"
-    );
+    let no_syn_zoo = format!("no zoo at {}", zoos.join("dexycb-syn").display());
+    assert!(table.contains(&no_syn_zoo), "{table}");
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let pd = &rows["rows"][0];
