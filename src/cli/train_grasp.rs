@@ -114,23 +114,17 @@ fn prepare(
     let cfg = fresh_config(args, preset)?;
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let labels = args.source.label_file()?;
-    let mut inputs = RunInputs::new(
+    let inputs = RunInputs::new(
         Some(&labels),
         args.source.object,
         args.source.data.as_deref(),
+        args.source.objects.as_deref(),
     );
-    inputs.objects = args.source.objects.as_deref().map(absolute);
     create_run_dir(&dir, &cfg, &inputs)?;
     let start = Start::Fresh {
         from: warm_start_policy(args.from.as_deref(), args.source.object)?,
     };
     Ok((dir, cfg, inputs, start))
-}
-
-/// `path` made absolute (run directories record absolute paths so that `--resume` works from
-/// anywhere).
-fn absolute(path: &Path) -> PathBuf {
-    std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf())
 }
 
 /// The config of a new run: `--config` or the built-in one, the preset and `--set` overrides,
@@ -208,9 +202,12 @@ fn train_shard(
     );
     let threads = crate::cli::threads_or_all(args.threads);
     for run in runs {
-        let mut inputs =
-            RunInputs::new(Some(&labels), Some(run.object), args.source.data.as_deref());
-        inputs.objects = args.source.objects.as_deref().map(absolute);
+        let inputs = RunInputs::new(
+            Some(&labels),
+            Some(run.object),
+            args.source.data.as_deref(),
+            args.source.objects.as_deref(),
+        );
         let from = warm_start_policy(args.from.as_deref(), Some(run.object))?;
         let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, from)?;
         train_run(&run.dir, cfg, &inputs, threads, start, command)?;

@@ -36,9 +36,14 @@ pub struct RunInputs {
 }
 
 impl RunInputs {
-    /// The inputs of a new run: `labels` (default: the demo labels), `object`, `data`, made
-    /// absolute, and this process's command line.
-    pub fn new(labels: Option<&Path>, object: Option<u32>, data: Option<&Path>) -> Self {
+    /// The inputs of a new run: `labels` (default: the demo labels), `object`, `data` and
+    /// `objects`, the paths made absolute, and this process's command line.
+    pub fn new(
+        labels: Option<&Path>,
+        object: Option<u32>,
+        data: Option<&Path>,
+        objects: Option<&Path>,
+    ) -> Self {
         let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
         let labels = absolute(labels.unwrap_or(Path::new(DEMO_LABELS)));
         Self {
@@ -46,7 +51,7 @@ impl RunInputs {
             labels,
             object,
             data: data.map(absolute),
-            objects: None,
+            objects: objects.map(absolute),
             command: std::env::args().collect(),
         }
     }
@@ -254,7 +259,7 @@ mod tests {
     /// iterations and a `metrics.csv` of `rows` iterations; returns the checkpoint.
     fn write_run(dir: &Path, iteration: usize, rows: usize) -> Checkpoint<Vec<Xorshift>> {
         let cfg = TrainConfig::default();
-        create_run_dir(dir, &cfg, &RunInputs::new(None, Some(2), None)).unwrap();
+        create_run_dir(dir, &cfg, &RunInputs::new(None, Some(2), None, None)).unwrap();
         let mut rng = crate::rng::Rng::new(7);
         let ck = Checkpoint {
             iteration,

@@ -333,7 +333,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("101_demo_box");
         let cfg = TrainConfig::default();
-        let inputs = RunInputs::new(None, Some(101), None);
+        let inputs = RunInputs::new(None, Some(101), None, None);
         let (_, start) = start_or_resume(&dir, &cfg, &inputs, None).unwrap();
         assert!(matches!(start, Start::Fresh { .. }));
         std::fs::write(dir.join("checkpoints/latest.json"), "{}").unwrap();
@@ -346,8 +346,13 @@ mod tests {
         other.seed += 1;
         let e = start_or_resume(&dir, &other, &inputs, None).unwrap_err();
         assert!(e.to_string().contains("`seed` differs"), "{e}");
-        let e =
-            start_or_resume(&dir, &cfg, &RunInputs::new(None, Some(102), None), None).unwrap_err();
+        let e = start_or_resume(
+            &dir,
+            &cfg,
+            &RunInputs::new(None, Some(102), None, None),
+            None,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("object Some(101)"), "{e}");
     }
 }
