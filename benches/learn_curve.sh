@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Time-to-hold: trains one object's training labels from random initialisation for a wall-clock
-# budget and, every N iterations, runs the stability test (the reference's protocol) on the
+# budget (and at most --max-iterations, so curves can be compared at equal environment steps)
+# and, every N iterations, runs the stability test (the reference's protocol) on the
 # object's training labels and on its test labels. Writes OUT/curve.csv:
 #   iteration, train_seconds, env_steps, train_success, test_success
 # train_seconds counts training only (the evaluations are measurement, not learning).
@@ -10,10 +11,11 @@
 #   benches/learn_curve.sh --out runs/curve-cracker --object 2 \
 #       --train-labels ../shared/data/labels/dexycb_train_labels.npz \
 #       --test-labels ../shared/data/labels/dexycb_test_labels.npz \
-#       [--budget-min 30] [--eval-every 10] [--threads 2] [-- train-grasp options, e.g. --set k=v]
+#       [--budget-min 30] [--max-iterations N] [--eval-every 10] [--threads 2] \
+#       [-- train-grasp options, e.g. --set k=v]
 set -euo pipefail
 BIN=${DGRASP_BIN:-target/release/dgrasp}
-OUT="" OBJECT="" TRAIN="" TEST="" BUDGET_MIN=30 EVERY=10 THREADS=2
+OUT="" OBJECT="" TRAIN="" TEST="" BUDGET_MIN=30 MAX_IT=0 EVERY=10 THREADS=2
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) OUT=$2; shift 2 ;;
@@ -21,6 +23,7 @@ while [ $# -gt 0 ]; do
     --train-labels) TRAIN=$2; shift 2 ;;
     --test-labels) TEST=$2; shift 2 ;;
     --budget-min) BUDGET_MIN=$2; shift 2 ;;
+    --max-iterations) MAX_IT=$2; shift 2 ;;
     --eval-every) EVERY=$2; shift 2 ;;
     --threads) THREADS=$2; shift 2 ;;
     --) shift; break ;;
@@ -44,7 +47,8 @@ else
   IT=0 SPENT=0
 fi
 BUDGET_S=$(awk -v m="$BUDGET_MIN" 'BEGIN { print m * 60 }')
-while awk -v s="$SPENT" -v b="$BUDGET_S" 'BEGIN { exit !(s < b) }'; do
+# Another evaluation while the budget lasts and the iteration cap (0: none) is not reached.
+while awk -v s="$SPENT" -v b="$BUDGET_S" -v i="$IT" -v m="$MAX_IT" 'BEGIN { exit !(s < b && (m == 0 || i < m)) }'; do
   IT=$((IT + EVERY))
   T0=$(date +%s.%N)
   if [ -d "$RUN/checkpoints" ]; then

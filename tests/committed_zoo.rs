@@ -1,10 +1,12 @@
 //! The committed zoos (`assets/pretrained/dexycb-mc/`, and `ho3d-img/` where present): every
-//! entry loads, an entry that carries a checkpoint has that checkpoint's policy as its
-//! `policy.json` (so `train-grasp --resume` on the entry continues the run that trained it), all
+//! entry loads, an entry that carries a checkpoint has a `policy.json` naming that checkpoint (so
+//! the parameters are stored once and `train-grasp --resume` on the entry continues the run that
+//! trained it), all
 //! entries of a zoo share one physics and stability protocol (a zoo is evaluated at one), and the
 //! zoo's index names every entry.
 
-use dgrasp::run::policy::load_policy;
+use dgrasp::rl::checkpoint::read_json;
+use dgrasp::run::policy::{load_policy, PolicyInCheckpoint};
 use dgrasp::run::zoo::zoo_policies;
 use std::path::Path;
 
@@ -26,13 +28,12 @@ fn check_zoo(root: &Path) -> usize {
     let mut settings = None;
     for dir in zoo.objects.values() {
         let name = dir.file_name().unwrap().to_string_lossy().into_owned();
-        let (policy, cfg) = load_policy(dir).unwrap();
-        let checkpoint = dir.join("checkpoints/latest.json");
-        if checkpoint.exists() {
-            let (carried, _) = load_policy(&checkpoint).unwrap();
+        let (_, cfg) = load_policy(dir).unwrap();
+        if dir.join("checkpoints/latest.json").exists() {
+            let link: Result<PolicyInCheckpoint, _> = read_json(&dir.join("policy.json"));
             assert!(
-                policy == carried,
-                "{name}: policy.json is not its checkpoint's policy"
+                link.is_ok_and(|l| l.checkpoint == Path::new("checkpoints/latest.json")),
+                "{name}: policy.json does not name checkpoints/latest.json"
             );
         }
         assert!(

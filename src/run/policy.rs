@@ -1,12 +1,74 @@
 //! Loading a trained policy: a run or policy directory (its `policy.json` and `config.json`),
-//! or a policy or checkpoint file inside one.
+//! or a policy or checkpoint file inside one. A `policy.json` holds the networks itself or
+//! names the checkpoint of its directory that holds them ([`PolicyInCheckpoint`]), so a picked
+//! entry stores its parameters once.
 
 use crate::data::labels::GraspLabel;
 use crate::env::vec_env::VecEnv;
 use crate::rl::checkpoint::{read_json, PolicySnapshot};
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::sim::hand_model::HandModel;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+/// A `policy.json` whose networks are those of a checkpoint in its directory (how
+/// `pick-checkpoint` writes an entry: the checkpoint carries the parameters for `--resume`, and
+/// a second copy would double the entry).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyInCheckpoint {
+    /// The checkpoint file, relative to the policy file's directory (e.g.
+    /// `checkpoints/latest.json`); it must stay inside that directory.
+    pub checkpoint: PathBuf,
+}
+
+/// The policy of the checkpoint or policy file `file` (parsed as `value`), following a
+/// [`PolicyInCheckpoint`] once, and the file that holds its parameters.
+fn policy_of(
+    file: &Path,
+    value: serde_json::Value,
+    follow: bool,
+) -> anyhow::Result<(PolicySnapshot, PathBuf)> {
+    if value.get("learner").is_some() {
+        let ck: crate::rl::checkpoint::Checkpoint<serde_json::Value> =
+            serde_json::from_value(value)
+                .map_err(|e| anyhow::anyhow!("{}: not a checkpoint: {e}", file.display()))?;
+        return Ok((ck.policy(), file.to_path_buf()));
+    }
+    if value.get("checkpoint").is_some() {
+        let link: PolicyInCheckpoint = serde_json::from_value(value).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: not a policy naming its checkpoint (expected {{\"checkpoint\": \"<file>\"}}): {e}",
+                file.display()
+            )
+        })?;
+        anyhow::ensure!(
+            follow,
+            "{}: names a checkpoint, expected the checkpoint itself",
+            file.display()
+        );
+        anyhow::ensure!(
+            link.checkpoint.is_relative()
+                && link
+                    .checkpoint
+                    .components()
+                    .all(|c| matches!(c, std::path::Component::Normal(_))),
+            "{}: checkpoint {:?}: expected a path inside the policy's directory",
+            file.display(),
+            link.checkpoint
+        );
+        let target = file
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&link.checkpoint);
+        let value: serde_json::Value = read_json(&target)
+            .map_err(|e| anyhow::anyhow!("{} names its checkpoint: {e:#}", file.display()))?;
+        return policy_of(&target, value, false);
+    }
+    let policy = serde_json::from_value(value)
+        .map_err(|e| anyhow::anyhow!("{}: not a policy: {e}", file.display()))?;
+    Ok((policy, file.to_path_buf()))
+}
 
 /// File in a learned-ψ run dir holding the wrist (motion) policy; its `policy.json` is the
 /// frozen grasp policy it was trained with.
@@ -37,18 +99,10 @@ pub fn load_policy(path: &Path) -> anyhow::Result<(PolicySnapshot, TrainConfig)>
     };
     let cfg = TrainConfig::read(&dir.join("config.json"))?;
     let value: serde_json::Value = read_json(&file)?;
-    let policy = if value.get("learner").is_some() {
-        let ck: crate::rl::checkpoint::Checkpoint<serde_json::Value> =
-            serde_json::from_value(value)
-                .map_err(|e| anyhow::anyhow!("{}: not a checkpoint: {e}", file.display()))?;
-        ck.policy()
-    } else {
-        serde_json::from_value(value)
-            .map_err(|e| anyhow::anyhow!("{}: not a policy: {e}", file.display()))?
-    };
+    let (policy, holder) = policy_of(&file, value, true)?;
     policy
         .validate()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+        .map_err(|e| anyhow::anyhow!("{}: {e}", holder.display()))?;
     Ok((policy, cfg))
 }
 
@@ -91,4 +145,67 @@ pub fn eval_env(
         );
     }
     Ok(venv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rl::checkpoint::write_json_atomic;
+
+    /// A policy directory at `dir` (default config) whose `policy.json` is `policy`.
+    fn policy_dir_with(dir: &Path, policy: &serde_json::Value) {
+        std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
+        write_json_atomic(&dir.join("config.json"), &TrainConfig::default()).unwrap();
+        std::fs::write(dir.join("policy.json"), policy.to_string()).unwrap();
+    }
+
+    #[test]
+    fn a_policy_naming_its_checkpoint_loads_the_checkpoints_networks() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cfg = TrainConfig::default();
+        let mut rng = crate::rng::Rng::new(3);
+        let ck = crate::rl::checkpoint::Checkpoint {
+            iteration: 2,
+            learner: crate::rl::ppo::LearnerState::new(4, 2, &cfg.ppo, &mut rng),
+            normalizer: None,
+            rng,
+            env_rngs: Vec::<u64>::new(),
+            env_steps: 10,
+        };
+        let dir = tmp.path().join("entry");
+        policy_dir_with(
+            &dir,
+            &serde_json::json!({"checkpoint": "checkpoints/latest.json"}),
+        );
+        write_json_atomic(&dir.join("checkpoints/latest.json"), &ck).unwrap();
+        assert_eq!(load_policy(&dir).unwrap().0, ck.policy());
+
+        let err = |link: serde_json::Value| {
+            let d = tmp.path().join(format!("bad{}", link.to_string().len()));
+            policy_dir_with(&d, &link);
+            std::fs::write(
+                d.join("checkpoints/link.json"),
+                serde_json::json!({"checkpoint": "x.json"}).to_string(),
+            )
+            .unwrap();
+            format!("{:#}", load_policy(&d).unwrap_err())
+        };
+        let outside = err(serde_json::json!({"checkpoint": "../entry/checkpoints/latest.json"}));
+        assert!(
+            outside.contains("inside the policy's directory"),
+            "{outside}"
+        );
+        let missing = err(serde_json::json!({"checkpoint": "checkpoints/gone.json"}));
+        assert!(
+            missing.contains("policy.json names its checkpoint") && missing.contains("gone.json"),
+            "{missing}"
+        );
+        let chained = err(serde_json::json!({"checkpoint": "checkpoints/link.json"}));
+        assert!(
+            chained.contains("expected the checkpoint itself"),
+            "{chained}"
+        );
+        let extra = err(serde_json::json!({"checkpoint": "c.json", "params": []}));
+        assert!(extra.contains("naming its checkpoint"), "{extra}");
+    }
 }

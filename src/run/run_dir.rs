@@ -9,6 +9,7 @@ use crate::rl::checkpoint::{read_json, write_json_atomic, Checkpoint};
 use crate::rng::Xorshift;
 use crate::run::config::TrainConfig;
 use crate::run::labels::DEMO_LABELS;
+use crate::run::policy::PolicyInCheckpoint;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -197,9 +198,10 @@ pub fn numbered_checkpoints(dir: &Path) -> anyhow::Result<Vec<(usize, PathBuf)>>
 /// Makes `out` a run directory holding one checkpoint of a run, so that a chosen iteration
 /// (e.g. the one that held most training labels) becomes a policy that `eval --policy out` runs
 /// and `train-grasp --resume out` continues: `checkpoint` is `<run>/checkpoints/iter_NNNNN.json`
-/// (or `latest.json`); `out` gets its `policy.json`, the checkpoint as `checkpoints/latest.json`
-/// (parameters packed), the run's `config.json` and `run.json`, and `metrics.csv` up to the
-/// checkpoint's iteration. Returns that iteration. `out` must not hold a policy already.
+/// (or `latest.json`); `out` gets the checkpoint as `checkpoints/latest.json` (parameters
+/// packed), a `policy.json` naming it ([`PolicyInCheckpoint`]: the parameters are stored once),
+/// the run's `config.json` and `run.json`, and `metrics.csv` up to the checkpoint's iteration.
+/// Returns that iteration. `out` must not hold a policy already.
 pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<usize> {
     let run = checkpoint
         .parent()
@@ -235,7 +237,10 @@ pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<usize> {
             .with_context(|| format!("copying {}", metrics.display()))?;
         crate::run::metrics::truncate_csv(&out.join("metrics.csv"), ck.iteration)?;
     }
-    write_json_atomic(&out.join("policy.json"), &ck.policy())?;
+    let link = PolicyInCheckpoint {
+        checkpoint: PathBuf::from("checkpoints/latest.json"),
+    };
+    write_json_atomic(&out.join("policy.json"), &link)?;
     Ok(ck.iteration)
 }
 
@@ -290,9 +295,10 @@ mod tests {
         let file = run.join("checkpoints/iter_00003.json");
         assert_eq!(pick_checkpoint(&file, &out).unwrap(), 3);
 
-        let policy: crate::rl::checkpoint::PolicySnapshot =
-            read_json(&out.join("policy.json")).unwrap();
+        let (policy, _) = crate::run::policy::load_policy(&out).unwrap();
         assert_eq!(policy, ck.policy());
+        let link: PolicyInCheckpoint = read_json(&out.join("policy.json")).unwrap();
+        assert_eq!(link.checkpoint, Path::new("checkpoints/latest.json"));
         let kept: Checkpoint<Vec<Xorshift>> =
             read_json(&out.join("checkpoints/latest.json")).unwrap();
         assert_eq!(kept, ck);
