@@ -140,4 +140,17 @@ fn pick_checkpoint_best_takes_the_checkpoint_that_held_most_training_labels() {
     )
     .unwrap();
     assert_eq!(picked["iteration"], want, "held {held:?}");
+    // The entry's README names the pick and lists every checkpoint's row.
+    let readme = std::fs::read_to_string(entry.join("README.md")).unwrap();
+    assert!(
+        readme.contains(&format!("Checkpoint {want} of the run")),
+        "{readme}"
+    );
+    for (iteration, h) in held.iter().enumerate() {
+        let steps = (iteration * 8 * 195) as f64 / 1e6;
+        assert!(
+            readme.contains(&format!("| {iteration} | {steps:.2} | {h:.3} | – |")),
+            "{readme}"
+        );
+    }
 }

@@ -1,8 +1,9 @@
 //! `dgrasp pick-checkpoint`: one checkpoint of a training run as a policy directory of its own
-//! (the policy, the settings, the checkpoint to continue from, the metrics up to it), named or
-//! chosen by the stability test (`--best`).
+//! (the policy, the settings, the checkpoint to continue from, the metrics up to it, a README
+//! saying how it was made), named or chosen by the stability test (`--best`).
 
 use crate::run::best_checkpoint::{best, score_checkpoints, write_scores_csv};
+use crate::run::entry_readme::write_entry_readme;
 use crate::run::run_dir::pick_checkpoint;
 use std::path::PathBuf;
 
@@ -72,14 +73,17 @@ pub fn run(a: PickCheckpointArgs) -> anyhow::Result<()> {
     } else {
         (a.checkpoint.clone(), None)
     };
-    let iteration = pick_checkpoint(&checkpoint, &a.out)?;
-    if let Some(scores) = scores {
-        write_scores_csv(&a.out.join(SCORES_FILE), &scores)?;
+    let picked = pick_checkpoint(&checkpoint, &a.out)?;
+    if let Some(scores) = &scores {
+        write_scores_csv(&a.out.join(SCORES_FILE), scores)?;
     }
+    let command: Vec<String> = std::env::args().collect();
+    write_entry_readme(&a.out, &picked, scores.as_deref(), &command)?;
     eprintln!(
-        "{}: the policy after iteration {iteration} of {} (eval --policy {0}; train-grasp \
-         --resume {0} continues from it)",
+        "{}: the policy after iteration {} of {} (eval --policy {0}; train-grasp --resume {0} \
+         continues from it; README.md says how it was made)",
         a.out.display(),
+        picked.iteration,
         checkpoint.display()
     );
     Ok(())

@@ -1,10 +1,11 @@
 //! The run layer between the command line and the library: run configs and their `--set`
 //! overrides ([`config`]), label selection ([`labels`]), loading trained policies ([`policy`]),
-//! run directories ([`run_dir`]) and the choice of their checkpoints ([`best_checkpoint`]), evaluations ([`evaluate`]) and the paper's Table 1 ([`table1`]), the training loop ([`train`]) and what it logs ([`metrics`],
+//! run directories ([`run_dir`]), the choice of their checkpoints ([`best_checkpoint`]) and the README of a picked one ([`entry_readme`]), evaluations ([`evaluate`]) and the paper's Table 1 ([`table1`]), the training loop ([`train`]) and what it logs ([`metrics`],
 //! [`tensorboard`]), zoos of per-object runs ([`zoo`]) and generated motion datasets ([`generate`]). The `cli` commands parse arguments into these and print what they return.
 
 pub mod best_checkpoint;
 pub mod config;
+pub mod entry_readme;
 pub mod evaluate;
 pub mod evaluate_motion;
 pub mod generate;

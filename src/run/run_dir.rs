@@ -195,14 +195,28 @@ pub fn numbered_checkpoints(dir: &Path) -> anyhow::Result<Vec<(usize, PathBuf)>>
     Ok(found)
 }
 
+/// What [`pick_checkpoint`] picked.
+#[derive(Clone, Debug)]
+pub struct Picked {
+    /// The run directory the checkpoint belongs to.
+    pub run: PathBuf,
+    /// The run's inputs (its `run.json`).
+    pub inputs: RunInputs,
+    /// Training iterations done at the checkpoint.
+    pub iteration: usize,
+    /// Environment steps trained on up to it.
+    pub env_steps: u64,
+}
+
 /// Makes `out` a run directory holding one checkpoint of a run, so that a chosen iteration
 /// (e.g. the one that held most training labels) becomes a policy that `eval --policy out` runs
 /// and `train-grasp --resume out` continues: `checkpoint` is `<run>/checkpoints/iter_NNNNN.json`
 /// (or `latest.json`); `out` gets the checkpoint as `checkpoints/latest.json` (parameters
 /// packed), a `policy.json` naming it ([`PolicyInCheckpoint`]: the parameters are stored once),
 /// the run's `config.json` and `run.json`, and `metrics.csv` up to the checkpoint's iteration.
-/// Returns that iteration. `out` must not hold a policy already.
-pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<usize> {
+/// Returns the run and the checkpoint's iteration and environment steps. `out` must not hold a
+/// policy already.
+pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<Picked> {
     let run = checkpoint
         .parent()
         .filter(|d| d.ends_with("checkpoints"))
@@ -241,7 +255,12 @@ pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<usize> {
         checkpoint: PathBuf::from("checkpoints/latest.json"),
     };
     write_json_atomic(&out.join("policy.json"), &link)?;
-    Ok(ck.iteration)
+    Ok(Picked {
+        run: run.to_path_buf(),
+        inputs,
+        iteration: ck.iteration,
+        env_steps: ck.env_steps,
+    })
 }
 
 #[cfg(test)]
@@ -293,7 +312,9 @@ mod tests {
         let ck = write_run(&run, 3, 5);
         let out = tmp.path().join("picked");
         let file = run.join("checkpoints/iter_00003.json");
-        assert_eq!(pick_checkpoint(&file, &out).unwrap(), 3);
+        let picked = pick_checkpoint(&file, &out).unwrap();
+        assert_eq!((picked.iteration, picked.env_steps), (3, 1234));
+        assert_eq!(picked.run, run);
 
         let (policy, _) = crate::run::policy::load_policy(&out).unwrap();
         assert_eq!(policy, ck.policy());
