@@ -53,19 +53,20 @@ pub struct PpoConfig {
     /// config without it reads as `shuffled`.
     #[serde(default = "MinibatchOrder::shuffled")]
     pub minibatch_order: MinibatchOrder,
-    /// Which σ the rollout samples its actions with (and stores as the old σ of the KL).
-    /// `learned` (the default, and how every config without the setting was trained) or
-    /// `initial`, the reference's effective behaviour.
-    #[serde(default)]
+    /// Which σ the rollout samples its actions with (and stores as the old σ of the KL):
+    /// `initial` (the default: the reference's effective behaviour, at least as good as the
+    /// learned σ on the three objects of `docs/RESULTS.md`, time-to-hold) or `learned`. Configs
+    /// written before this setting existed were trained with the learned σ, so a config without
+    /// it reads as `learned`.
+    #[serde(default = "SamplingStd::learned")]
     pub sampling_std: SamplingStd,
 }
 
 /// The σ that actions are sampled with during a rollout.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SamplingStd {
     /// The policy's learned σ (floored at `min_std` after each update).
-    #[default]
     Learned,
     /// `init_std` for the whole run, as the reference's code does: its
     /// `MultivariateGaussianDiagonalCovariance` copies σ to `std_np` once in `__init__`
@@ -74,6 +75,13 @@ pub enum SamplingStd {
     /// (`algo/ppo/ppo.py:83`), and `Actor.update()`, the only refresh (`module.py:41-42`), is
     /// never called. The learned σ enters only the new log-probability, the entropy and the KL.
     Initial,
+}
+
+impl SamplingStd {
+    /// What a config without `sampling_std` was trained with.
+    fn learned() -> Self {
+        Self::Learned
+    }
 }
 
 impl PpoConfig {
@@ -186,7 +194,7 @@ impl Default for PpoConfig {
             adam_eps: 1e-8,
             hidden: vec![128, 128],
             minibatch_order: MinibatchOrder::InOrder,
-            sampling_std: SamplingStd::Learned,
+            sampling_std: SamplingStd::Initial,
         }
     }
 }
@@ -862,6 +870,41 @@ mod gradient_tests {
         assert_eq!(action_std(&l.params, &l.layout), &[0.2]);
         assert!((stats.mean_std - 0.2).abs() < 1e-6);
         assert_eq!(l.adam.t, 1);
+    }
+
+    #[test]
+    fn the_adaptive_rate_follows_the_kl_against_its_target_minibatch_by_minibatch() {
+        // Two epochs of two minibatches: four steps of the schedule, each before its Adam step.
+        let rate_after = |desired_kl: Option<f64>, hi: f64| {
+            let cfg = PpoConfig {
+                hidden: vec![4],
+                minibatches: 2,
+                epochs: 2,
+                learning_rate: 5e-4,
+                learning_rate_bounds: [1e-5, hi],
+                desired_kl,
+                ..PpoConfig::default()
+            };
+            let mut rng = Rng::new(5);
+            let mut l = LearnerState::new(2, 1, &cfg, &mut rng);
+            let mut r = Rollout::new(2, action_std(&l.params, &l.layout).to_vec());
+            for step in 0..4 {
+                let x = step as f32 * 0.1;
+                r.act(&l, &[x, 0.2, -0.3, x], &mut rng);
+                r.record(&[step as f64, -1.0], &[false, false]);
+            }
+            update(&mut l, &r, &[0.0, 0.0], &cfg, &mut rng);
+            l.learning_rate
+        };
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12 * b;
+        // No target: the rate stays.
+        assert_eq!(rate_after(None, 1e-2), 5e-4);
+        // Every KL far below half the target: ×1.2 four times (5e-4 · 1.2⁴ = 1.0368e-3) ...
+        assert!(close(rate_after(Some(5.0), 1e-2), 1.0368e-3));
+        // ... up to the upper bound: 6e-4, 7.2e-4, then 8e-4 twice.
+        assert!(close(rate_after(Some(5.0), 8e-4), 8e-4));
+        // Every KL above twice the target (the KL is at least ln(1 + 1e-5) > 0): ÷1.2 four times.
+        assert!(close(rate_after(Some(1e-9), 1e-2), 5e-4 / 1.2f64.powi(4)));
     }
 
     #[test]
