@@ -903,7 +903,8 @@ mod gradient_tests {
         assert!(close(rate_after(Some(5.0), 1e-2), 1.0368e-3));
         // ... up to the upper bound: 6e-4, 7.2e-4, then 8e-4 twice.
         assert!(close(rate_after(Some(5.0), 8e-4), 8e-4));
-        // Every KL above twice the target (the KL is at least ln(1 + 1e-5) > 0): ÷1.2 four times.
+        // Every KL above twice the target (the KL's 1e-5 guard inside its log keeps it at least
+        // ln(1 + 1e-5) > 0): ÷1.2 four times.
         assert!(close(rate_after(Some(1e-9), 1e-2), 5e-4 / 1.2f64.powi(4)));
     }
 
