@@ -801,6 +801,25 @@ mod gradient_tests {
         (LearnerState::new(2, 1, &cfg, &mut rng), cfg)
     }
 
+    /// A learner of 2 observations and 1 action (initialised and acting from `seed`) after one
+    /// `update`, drawing from `update_rng`, on a 4-step rollout of 2 environments.
+    fn updated_after_a_tiny_rollout(
+        cfg: &PpoConfig,
+        seed: u64,
+        update_rng: &mut Rng,
+    ) -> LearnerState {
+        let mut rng = Rng::new(seed);
+        let mut l = LearnerState::new(2, 1, cfg, &mut rng);
+        let mut r = Rollout::new(2, action_std(&l.params, &l.layout).to_vec());
+        for step in 0..4 {
+            let x = step as f32 * 0.1;
+            r.act(&l, &[x, 0.2, -0.3, x], &mut rng);
+            r.record(&[step as f64, -1.0], &[false, false]);
+        }
+        update(&mut l, &r, &[0.0, 0.0], cfg, update_rng);
+        l
+    }
+
     fn batch(l: &LearnerState, action: f32, advantage: f32, log_prob_shift: f32) -> Minibatch {
         let obs = vec![0.3, -0.2];
         let (mean, value) = evaluate(&l.params, &l.layout, &obs, 1);
@@ -885,16 +904,8 @@ mod gradient_tests {
                 desired_kl,
                 ..PpoConfig::default()
             };
-            let mut rng = Rng::new(5);
-            let mut l = LearnerState::new(2, 1, &cfg, &mut rng);
-            let mut r = Rollout::new(2, action_std(&l.params, &l.layout).to_vec());
-            for step in 0..4 {
-                let x = step as f32 * 0.1;
-                r.act(&l, &[x, 0.2, -0.3, x], &mut rng);
-                r.record(&[step as f64, -1.0], &[false, false]);
-            }
-            update(&mut l, &r, &[0.0, 0.0], &cfg, &mut rng);
-            l.learning_rate
+            // In-order minibatches (the default): the update draws nothing from its RNG.
+            updated_after_a_tiny_rollout(&cfg, 5, &mut Rng::new(5)).learning_rate
         };
         let close = |a: f64, b: f64| (a - b).abs() < 1e-12 * b;
         // No target: the rate stays.
@@ -918,16 +929,7 @@ mod gradient_tests {
                 minibatch_order: order,
                 ..PpoConfig::default()
             };
-            let mut rng = Rng::new(7);
-            let mut l = LearnerState::new(2, 1, &cfg, &mut rng);
-            let mut r = Rollout::new(2, action_std(&l.params, &l.layout).to_vec());
-            for step in 0..4 {
-                let x = step as f32 * 0.1;
-                r.act(&l, &[x, 0.2, -0.3, x], &mut rng);
-                r.record(&[step as f64, -1.0], &[false, false]);
-            }
-            update(&mut l, &r, &[0.0, 0.0], &cfg, &mut Rng::new(seed));
-            l.params
+            updated_after_a_tiny_rollout(&cfg, 7, &mut Rng::new(seed)).params
         };
         assert_eq!(
             run(MinibatchOrder::InOrder, 1),
