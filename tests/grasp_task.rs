@@ -559,3 +559,117 @@ fn training_episodes_can_end_in_the_test_phase() {
         );
     }
 }
+
+/// `task.base_residual`: an action of 0 sets the base controller's PD targets, and no action,
+/// however large, moves a target further than its bound from them.
+#[test]
+fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
+    use dgrasp::env::base_controller::BaseController;
+    use dgrasp::env::config::{BaseResidual, ExpertApproach, GraspTaskConfig};
+    use dgrasp::env::grasp_env::Episode;
+    let base = BaseController {
+        close_step: 2,
+        squeeze_rad: [0.1, 0.2, 0.1, 0.0, 0.05],
+        wrist_offset_m: [0.005, -0.01, 0.0],
+        approach: ExpertApproach::Flat,
+        rotation_guidance: 0.5,
+    };
+    let residual = BaseResidual {
+        base,
+        finger_bound_rad: 0.05,
+        wrist_translation_bound_m: 0.004,
+        wrist_rotation_bound_rad: 0.02,
+    };
+    let task = GraspTaskConfig {
+        base_residual: Some(residual.clone()),
+        ..Default::default()
+    };
+    let (_, mut venv) = demo_venv(&task, 1, 1, 3);
+    let (_, mut reference) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
+    venv.reset(Episode::Training, false).unwrap();
+    reference.reset(Episode::Training, false).unwrap();
+    let zeros = vec![0.0f32; 51];
+    for step in 0..4 {
+        let (env, refe) = (&venv.envs()[0], &reference.envs()[0]);
+        // The base controller acting through the reference's action mapping gives the same
+        // targets as a zero residual.
+        let base_targets = refe.pd_targets(&base.action(refe));
+        let at_zero = env.pd_targets(&zeros);
+        for (k, (a, b)) in at_zero.iter().zip(&base_targets).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-9,
+                "step {step}, coordinate {k}: {a} vs {b}"
+            );
+        }
+        for big in [1e3f32, -1e3] {
+            let t = env.pd_targets(&vec![big; 51]);
+            let mut moved_to_bound = false;
+            for (k, (a, b)) in t.iter().zip(&at_zero).enumerate() {
+                let bound = residual.bound(k);
+                assert!(
+                    (a - b).abs() <= bound + 1e-6,
+                    "coordinate {k} moved {}",
+                    a - b
+                );
+                moved_to_bound |= (a - b).abs() > 0.9 * bound;
+            }
+            assert!(
+                moved_to_bound,
+                "a large action moves some target to its bound"
+            );
+        }
+        let a = base.action(&reference.envs()[0]);
+        reference.step(&a).unwrap();
+        venv.step(&zeros).unwrap();
+        assert_eq!(venv.envs()[0].state().q, reference.envs()[0].state().q);
+    }
+}
+
+/// `task.reward.hold` is paid for exactly the steps of the test phase after which the object is
+/// still held; the grasp phase and the steps after a slip get nothing.
+#[test]
+fn the_hold_reward_counts_only_held_steps_of_the_test_phase() {
+    use dgrasp::env::config::{GraspTaskConfig, RewardWeights};
+    use dgrasp::env::grasp_env::{Episode, Phase};
+    let task = GraspTaskConfig {
+        test_phase_in_training: true,
+        grasp_steps: 3,
+        trail_steps: 60,
+        reward: RewardWeights {
+            hold: 2.5,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (_, mut venv) = demo_venv(&task, 1, 1, 3);
+    let no_hold = GraspTaskConfig {
+        reward: RewardWeights::default(),
+        ..task.clone()
+    };
+    let (_, mut without) = demo_venv(&no_hold, 1, 1, 3);
+    venv.reset(Episode::Training, false).unwrap();
+    without.reset(Episode::Training, false).unwrap();
+    // The open hand far from its grasp: the object falls when the table is lowered.
+    let zeros = vec![0.0f32; 51];
+    let (mut held, mut dropped) = (0, 0);
+    for _ in 0..task.episode_steps() {
+        let phase = venv.envs()[0].phase();
+        let out = venv.step(&zeros).unwrap();
+        let plain = without.step(&zeros).unwrap();
+        let hold = out.terms[0].hold;
+        let expected = phase == Phase::Test && !venv.envs()[0].object_slipped();
+        assert_eq!(hold, if expected { 1.0 } else { 0.0 }, "phase {phase:?}");
+        assert!((out.rewards[0] - plain.rewards[0] - 2.5 * hold).abs() < 1e-9);
+        if phase == Phase::Test {
+            if expected {
+                held += 1;
+            } else {
+                dropped += 1;
+            }
+        }
+    }
+    assert!(
+        held > 0 && dropped > 0,
+        "held {held}, dropped {dropped} steps"
+    );
+}

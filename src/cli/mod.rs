@@ -12,6 +12,7 @@ mod merge;
 mod pick_checkpoint;
 mod progress;
 mod report;
+mod search;
 mod synth_labels;
 mod train_grasp;
 mod view;
@@ -65,6 +66,10 @@ enum Command {
     /// Label files: validate them.
     #[command(subcommand)]
     Labels(labels::LabelsCommand),
+    /// The ceiling search: fit a label-tied base controller (close step, squeezes, wrist offset)
+    /// per training label and per object by the cross-entropy method, scored by the stability
+    /// test, and run it on the test labels.
+    Search(search::SearchArgs),
     /// Synthesise demo grasp labels on primitive objects (kinematic, no physics).
     SynthLabels(synth_labels::SynthLabelsArgs),
     /// Benchmarks.
@@ -91,6 +96,7 @@ pub fn main() -> ExitCode {
         Command::Hand(c) => hand::run(c),
         Command::Data(c) => data::run(c),
         Command::Labels(c) => labels::run(c),
+        Command::Search(a) => search::run(a),
         Command::SynthLabels(a) => synth_labels::run(a),
         Command::Bench(c) => bench::run(c),
     };

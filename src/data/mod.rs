@@ -9,6 +9,7 @@ pub mod mano_labels;
 pub mod mesh;
 pub mod motion_targets;
 pub mod objects;
+pub mod perturb;
 pub mod splits;
 
 use std::path::PathBuf;

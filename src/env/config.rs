@@ -1,6 +1,7 @@
 //! Settings of the D-Grasp grasping task (reference values from the release's `cfg.yaml` and
 //! `Environment.hpp`).
 
+use crate::env::base_controller::BaseController;
 use crate::env::ACTION_DIM;
 use serde::{Deserialize, Serialize};
 
@@ -22,6 +23,11 @@ pub struct RewardWeights {
     pub wrist_linear_velocity: f64,
     /// Wrist angular velocity penalty (`body_qvel_reward_`, negative).
     pub wrist_angular_velocity: f64,
+    /// Paid for each step of the stability test's phase after which the object is still held
+    /// (above the fall height, off the lowered table): the reward for what the test measures.
+    /// Not in the reference, which never lowers the table in training (0 by default).
+    #[serde(default)]
+    pub hold: f64,
 }
 
 impl Default for RewardWeights {
@@ -34,6 +40,7 @@ impl Default for RewardWeights {
             object_velocity: -1.0,
             wrist_linear_velocity: -0.5,
             wrist_angular_velocity: -0.5,
+            hold: 0.0,
         }
     }
 }
@@ -91,6 +98,11 @@ pub struct GraspTaskConfig {
     /// pose either way).
     #[serde(default)]
     pub initial_fingers: InitialFingers,
+    /// The policy's action as a bounded residual around a label-tied base controller instead of
+    /// the reference's residual on the current configuration (None, the default: the
+    /// reference's).
+    #[serde(default)]
+    pub base_residual: Option<BaseResidual>,
     /// Training episodes without a motion phase end in the stability test's phase: after
     /// `grasp_steps` the table is lowered and the wrist frozen for the remaining steps, so the
     /// reward pays for holding the object as the test measures it. Not in the reference, whose
@@ -158,6 +170,32 @@ pub enum InitialFingers {
     Flat,
 }
 
+/// A policy acting around a base controller: the PD targets are the base controller's plus
+/// `bound · tanh(a)` per coordinate, so an action of 0 is the base controller and no action
+/// moves a target further than its bound from it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BaseResidual {
+    /// The base controller (fitted per object by `dgrasp search`).
+    pub base: BaseController,
+    /// Largest change of a finger PD target (rad).
+    pub finger_bound_rad: f64,
+    /// Largest change of a wrist translation target (m).
+    pub wrist_translation_bound_m: f64,
+    /// Largest change of a wrist rotation target (rad).
+    pub wrist_rotation_bound_rad: f64,
+}
+
+impl BaseResidual {
+    /// The bound of coordinate `k` (0–2 wrist translation, 3–5 wrist rotation, then fingers).
+    pub fn bound(&self, k: usize) -> f64 {
+        match k {
+            0..=2 => self.wrist_translation_bound_m,
+            3..=5 => self.wrist_rotation_bound_rad,
+            _ => self.finger_bound_rad,
+        }
+    }
+}
+
 /// Where the scripted expert holds the fingers while the wrist approaches.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -220,6 +258,7 @@ impl Default for GraspTaskConfig {
             expert_close_step: 0,
             expert_approach_fingers: ExpertApproach::Start,
             initial_fingers: InitialFingers::Label,
+            base_residual: None,
             test_phase_in_training: false,
             grasp_steps: 60,
             trail_steps: 135,
@@ -274,6 +313,50 @@ impl GraspTaskConfig {
             1.0,
             "s",
         )?;
+        check_range("task.reward.hold", self.reward.hold, -1e3, 1e3, "")?;
+        if let Some(r) = &self.base_residual {
+            check_range(
+                "task.base_residual.finger_bound_rad",
+                r.finger_bound_rad,
+                0.0,
+                1.0,
+                "rad",
+            )?;
+            check_range(
+                "task.base_residual.wrist_translation_bound_m",
+                r.wrist_translation_bound_m,
+                0.0,
+                0.1,
+                "m",
+            )?;
+            check_range(
+                "task.base_residual.wrist_rotation_bound_rad",
+                r.wrist_rotation_bound_rad,
+                0.0,
+                1.0,
+                "rad",
+            )?;
+            check_count(
+                "task.base_residual.base.close_step",
+                r.base.close_step,
+                0,
+                100_000,
+            )?;
+            for (key, v) in r
+                .base
+                .squeeze_rad
+                .iter()
+                .chain(&r.base.wrist_offset_m)
+                .enumerate()
+            {
+                let name = if key < 5 {
+                    "task.base_residual.base.squeeze_rad"
+                } else {
+                    "task.base_residual.base.wrist_offset_m"
+                };
+                check_range(name, *v, -1.0, 1.0, "")?;
+            }
+        }
         let m = &self.motion;
         check_count("task.motion.steps", m.steps, 0, 100_000)?;
         for k in 0..3 {

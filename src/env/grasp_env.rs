@@ -5,8 +5,9 @@
 //! the stability test, or the motion phase toward the object's target pose.
 
 use crate::data::labels::GraspLabel;
+use crate::env::base_controller::BaseController;
 use crate::env::config::{
-    ExpertApproach, GraspTaskConfig, InitialFingers, MotionController, MOTION_REWARD_ORIENTATION,
+    BaseResidual, GraspTaskConfig, InitialFingers, MotionController, MOTION_REWARD_ORIENTATION,
     MOTION_REWARD_POSITION,
 };
 use crate::env::features::{TaskState, FEATURE_DIM, RAW_STATE_DIM};
@@ -25,6 +26,9 @@ use nalgebra::{Isometry3, Translation3, Vector3};
 
 /// Wrist translation stiffness in test mode (N/m; the reference's `set_root_control`).
 pub const TEST_MODE_TRANSLATION_GAIN: f64 = 500.0;
+
+/// Height (m) the object must stay above during the stability test (`Environment.hpp:728`).
+pub const FALL_HEIGHT: f64 = 0.1;
 
 /// The phase of an episode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -182,7 +186,7 @@ impl GraspEnv {
     }
 
     /// Coordinate `k` (≥ 6, rad) of the fingers an episode starts with, before noise.
-    fn initial_finger(&self, k: usize) -> f64 {
+    pub fn initial_finger(&self, k: usize) -> f64 {
         match self.config.initial_fingers {
             InitialFingers::Label => self.label.initial_qpos[k],
             InitialFingers::Flat => 0.0,
@@ -319,32 +323,21 @@ impl GraspEnv {
         contact_ratio(&self.label.target_contacts, &touching)
     }
 
-    /// The scripted expert's action, in units of the action scale: each finger's residual puts
-    /// its PD target at the label's angle (g̃_q's finger part over the finger scale), the four
-    /// fingers' flexion coordinates `task.expert_squeeze_rad` further; before control step
-    /// `task.expert_close_step` it holds them at `task.expert_approach_fingers` instead. The
-    /// wrist gets none (guidance moves it, and its rotation starts at the label's). PD toward
-    /// the label from the approach, not from the label pose.
+    /// The scripted expert's action, in units of the action scale: the controller of the task's
+    /// `expert_*` settings ([`BaseController::from_task`]): each finger's PD target at the
+    /// label's angle, the four fingers' flexion coordinates `task.expert_squeeze_rad` further;
+    /// before control step `task.expert_close_step` the fingers are held at
+    /// `task.expert_approach_fingers` instead. The wrist gets none (guidance moves it, and its
+    /// rotation starts at the label's). PD toward the label from the approach, not from the
+    /// label pose.
     pub fn expert_action(&self) -> Vec<f32> {
-        // Coordinates 6.. are 15 joints × (x, y, z): index, middle, ring, little, then thumb.
-        const FOUR_FINGERS_END: usize = 6 + 12 * 3;
-        let squeeze = self.config.expert_squeeze_rad;
-        let approaching = self.step < self.config.expert_close_step;
-        let mut a = vec![0.0f32; ACTION_DIM];
-        for (k, v) in a.iter_mut().enumerate().skip(6) {
-            let error = if approaching {
-                let open = match self.config.expert_approach_fingers {
-                    ExpertApproach::Start => self.initial_finger(k),
-                    ExpertApproach::Flat => 0.0,
-                };
-                open - self.state.q[k]
-            } else {
-                let flexion = k < FOUR_FINGERS_END && (k - 6) % 3 == 2;
-                self.state.pose_error[k - 3] + if flexion { squeeze } else { 0.0 }
-            };
-            *v = (error / self.action_std[k]) as f32;
-        }
-        a
+        BaseController::from_task(&self.config).action(self)
+    }
+
+    /// The action scale (51): PD target change per unit of action (rad; m for the wrist
+    /// translation).
+    pub fn action_scale(&self) -> &[f64] {
+        &self.action_std
     }
 
     /// Applies one action (51, residual, in units of the action scale) for one control step,
@@ -352,7 +345,7 @@ impl GraspEnv {
     /// restarts the episode (same label, kind and motion target, no noise) and is reported.
     pub fn step(&mut self, action: &[f32]) -> Result<StepOutcome, SimError> {
         self.last_step_phase = self.phase;
-        let targets = self.targets(action);
+        let targets = self.pd_targets(action);
         self.world.set_targets(&targets)?;
         let reset_after_nan = match self.world.step_control() {
             Ok(()) => false,
@@ -392,6 +385,10 @@ impl GraspEnv {
         if self.config.motion.controller == MotionController::Flat {
             reward.total += motion_reward;
         }
+        if self.last_step_phase == Phase::Test && !reset_after_nan && !self.object_slipped() {
+            reward.hold = 1.0;
+            reward.total += weights.hold;
+        }
         if let Some(min) = self.config.reward_clip_min {
             reward.total = reward.total.max(min);
         }
@@ -403,6 +400,33 @@ impl GraspEnv {
             reset_after_nan,
             motion_reward,
         })
+    }
+
+    /// The action (in units of the action scale) that puts the PD targets at `r`'s base
+    /// controller's plus `bound · tanh(policy)`.
+    fn around_base(&self, r: &BaseResidual, policy: &[f32]) -> Vec<f32> {
+        let mut a = r.base.action(self);
+        for (k, (v, p)) in a.iter_mut().zip(policy).enumerate() {
+            *v += (r.bound(k) * (*p as f64).tanh() / self.action_std[k]) as f32;
+        }
+        a
+    }
+
+    /// Whether the object has slipped as the stability test counts it: it touches the
+    /// (lowered) table or lies below [`FALL_HEIGHT`].
+    pub fn object_slipped(&self) -> bool {
+        self.world.contacts().object_touches_table
+            || self.state.object_pose.position[2] < FALL_HEIGHT
+    }
+
+    /// The PD targets (51) that `action` sets now: with `task.base_residual`, the base
+    /// controller's targets plus `bound · tanh(action)`; else the reference's bias + action ⊙
+    /// scale. Clipped to the limits either way.
+    pub fn pd_targets(&self, action: &[f32]) -> Vec<f64> {
+        match &self.config.base_residual {
+            Some(r) if self.hold.is_none() => self.targets(&self.around_base(r, action)),
+            _ => self.targets(action),
+        }
     }
 
     /// PD targets of an action: bias + action ⊙ scale, clipped to the limits. The bias is the

@@ -5,6 +5,7 @@
 /// [`MANO_COORDS`](crate::sim::hand_model::MANO_COORDS)).
 pub const ACTION_DIM: usize = crate::sim::hand_model::MANO_COORDS;
 
+pub mod base_controller;
 pub mod config;
 pub mod features;
 pub mod goal;

@@ -37,6 +37,9 @@ pub struct RewardTerms {
     pub wrist_linear_velocity: f64,
     /// ‖ω_wrist‖² (Euler rates).
     pub wrist_angular_velocity: f64,
+    /// 1 after a step of the stability test's phase with the object still held, else 0 (set by
+    /// the environment, which knows the phase).
+    pub hold: f64,
     /// Weighted sum.
     pub total: f64,
 }
@@ -72,6 +75,7 @@ impl RewardTerms {
             object_velocity: state.object_velocity.norm_squared(),
             wrist_linear_velocity: state.qd[0..3].iter().map(|v| v * v).sum(),
             wrist_angular_velocity: state.qd[3..6].iter().map(|v| v * v).sum(),
+            hold: 0.0,
             total: 0.0,
         };
         t.total = weights.position * t.position
@@ -93,6 +97,7 @@ impl RewardTerms {
         self.object_velocity += other.object_velocity;
         self.wrist_linear_velocity += other.wrist_linear_velocity;
         self.wrist_angular_velocity += other.wrist_angular_velocity;
+        self.hold += other.hold;
         self.total += other.total;
     }
 
@@ -106,6 +111,7 @@ impl RewardTerms {
             object_velocity: self.object_velocity / n,
             wrist_linear_velocity: self.wrist_linear_velocity / n,
             wrist_angular_velocity: self.wrist_angular_velocity / n,
+            hold: self.hold / n,
             total: self.total / n,
         }
     }

@@ -10,8 +10,7 @@
 use crate::io::json::f64_or_nan;
 use serde::{Deserialize, Serialize};
 
-/// Height (m) the object must stay above during the test window (`Environment.hpp:728`).
-pub const FALL_HEIGHT: f64 = 0.1;
+pub use crate::env::grasp_env::FALL_HEIGHT;
 
 /// Name and version of the protocol, written into every evaluation JSON.
 pub const PROTOCOL: &str = "dgrasp_test-v1";

@@ -2,6 +2,7 @@
 //! deterministically (the Gaussian mean).
 
 use crate::data::episode::EpisodeRecord;
+use crate::env::base_controller::BaseController;
 use crate::env::grasp_env::{Episode, Phase};
 use crate::env::vec_env::VecEnv;
 use crate::env::ACTION_DIM;
@@ -29,6 +30,9 @@ pub enum Controller<'a> {
     /// The scripted expert ([`crate::env::grasp_env::GraspEnv::expert_action`]): from the
     /// label's initial state like a policy, the wrist guided, the fingers driven to the label.
     Expert,
+    /// A label-tied base controller per environment (in environment order), from the label's
+    /// initial state like a policy.
+    Base(&'a [BaseController]),
 }
 
 impl Controller<'_> {
@@ -39,6 +43,12 @@ impl Controller<'_> {
             Self::Policy(p) => p.act_mean(obs, venv.len()),
             Self::HoldLabel => vec![0.0; venv.len() * ACTION_DIM],
             Self::Expert => venv.expert_actions(),
+            Self::Base(c) => venv
+                .envs()
+                .iter()
+                .zip(c.iter())
+                .flat_map(|(e, c)| c.action(e))
+                .collect(),
         }
     }
 }
@@ -103,7 +113,9 @@ pub fn grasp_stability(
         grasp_steps: protocol.grasp_steps,
     };
     match controller {
-        Controller::Policy(_) | Controller::Expert => venv.reset(episode, false)?,
+        Controller::Policy(_) | Controller::Expert | Controller::Base(_) => {
+            venv.reset(episode, false)?
+        }
         Controller::HoldLabel => venv.reset_at_labels(episode)?,
     }
     let at_label = match (controller, probe) {

@@ -125,12 +125,19 @@ impl PolicyLayout {
         Ok(())
     }
 
-    /// Fresh parameters: orthogonal weights (gain √2, as the reference initialises every layer),
-    /// zero biases, std `init_std`.
-    pub fn init(&self, rng: &mut Rng, init_std: f32) -> Vec<f32> {
+    /// Fresh parameters: orthogonal weights (gain √2, as the reference initialises every layer;
+    /// the actor's output layer's gain `actor_output_gain`), zero biases, std `init_std`.
+    pub fn init(&self, rng: &mut Rng, init_std: f32, actor_output_gain: f64) -> Vec<f32> {
         let mut p = vec![0.0f32; self.len];
-        for l in self.actor.iter().chain(&self.critic) {
-            let w = orthogonal(l.inputs, l.outputs, std::f64::consts::SQRT_2, rng);
+        let last_actor = self.actor.len().saturating_sub(1);
+        for (i, l) in self.actor.iter().chain(&self.critic).enumerate() {
+            let gain = if i == last_actor {
+                actor_output_gain
+            } else {
+                std::f64::consts::SQRT_2
+            };
+            // The generator draws the same numbers whatever the gain.
+            let w = orthogonal(l.inputs, l.outputs, gain, rng);
             p[l.offset..l.bias_offset()].copy_from_slice(&w);
         }
         p[self.std_offset..].fill(init_std);

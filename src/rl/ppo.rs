@@ -41,6 +41,11 @@ pub struct PpoConfig {
     pub min_std: f64,
     /// Initial action std.
     pub init_std: f64,
+    /// Gain of the actor's output layer at initialisation (the reference's √2 as every layer;
+    /// small, e.g. 0.01, makes the untrained policy's mean ≈ 0: for a residual around a base
+    /// controller, the base controller itself).
+    #[serde(default = "reference_output_gain")]
+    pub actor_output_gain: f64,
     /// Adam β₁, β₂.
     pub adam_betas: [f64; 2],
     /// Adam ε (PyTorch's default 1e-8; burn's is 1e-5).
@@ -60,6 +65,11 @@ pub struct PpoConfig {
     /// it reads as `learned`.
     #[serde(default = "SamplingStd::learned")]
     pub sampling_std: SamplingStd,
+}
+
+/// The reference's initialisation gain of every layer, √2 (`module.py`'s `init_weights`).
+fn reference_output_gain() -> f64 {
+    std::f64::consts::SQRT_2
 }
 
 /// The σ that actions are sampled with during a rollout.
@@ -158,6 +168,7 @@ impl PpoConfig {
         positive("max_grad_norm", self.max_grad_norm, 1e6)?;
         within("min_std", self.min_std, 0.0, 1e3)?;
         positive("init_std", self.init_std, 1e3)?;
+        within("actor_output_gain", self.actor_output_gain, 0.0, 10.0)?;
         within("adam_betas[0]", self.adam_betas[0], 0.0, 0.999_999)?;
         within("adam_betas[1]", self.adam_betas[1], 0.0, 0.999_999)?;
         positive("adam_eps", self.adam_eps, 1.0)?;
@@ -190,6 +201,7 @@ impl Default for PpoConfig {
             max_grad_norm: 0.5,
             min_std: 0.2,
             init_std: 1.0,
+            actor_output_gain: reference_output_gain(),
             adam_betas: [0.9, 0.999],
             adam_eps: 1e-8,
             hidden: vec![128, 128],
@@ -245,7 +257,7 @@ impl LearnerState {
     /// Fresh networks for the given sizes.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: &PpoConfig, rng: &mut Rng) -> Self {
         let layout = PolicyLayout::new(obs_dim, act_dim, &cfg.hidden);
-        let params = layout.init(rng, cfg.init_std as f32);
+        let params = layout.init(rng, cfg.init_std as f32, cfg.actor_output_gain);
         let n = params.len();
         Self {
             layout,
@@ -866,6 +878,44 @@ mod gradient_tests {
         // Ratio already above 1 + ε with a positive advantage: clipped, no actor gradient.
         let g = minibatch_gradients(&l, &batch(&l, mean + 0.5, 1.0, -1.0), &[1.0], &cfg);
         assert_eq!(g.grads[out_bias], 0.0);
+    }
+
+    #[test]
+    fn the_actor_output_gain_scales_only_the_last_actor_layer() {
+        let reference = PpoConfig {
+            hidden: vec![8, 8],
+            ..PpoConfig::default()
+        };
+        let small = PpoConfig {
+            actor_output_gain: 0.01,
+            ..reference.clone()
+        };
+        let zero = PpoConfig {
+            actor_output_gain: 0.0,
+            ..reference.clone()
+        };
+        let a = LearnerState::new(5, 3, &reference, &mut Rng::new(4));
+        let b = LearnerState::new(5, 3, &small, &mut Rng::new(4));
+        let c = LearnerState::new(5, 3, &zero, &mut Rng::new(4));
+        let last = *a.layout.actor.last().unwrap();
+        for (k, (x, y)) in a.params.iter().zip(&b.params).enumerate() {
+            if (last.offset..last.bias_offset()).contains(&k) {
+                let want = x * (0.01 / std::f64::consts::SQRT_2) as f32;
+                assert!((y - want).abs() < 1e-7, "parameter {k}: {y} vs {want}");
+            } else {
+                assert_eq!(x, y, "parameter {k} outside the output layer");
+            }
+        }
+        // Gain 0: the untrained policy's mean is exactly 0 for any observation.
+        let obs = [0.5, -1.0, 2.0, 0.1, -0.3];
+        assert!(evaluate(&c.params, &c.layout, &obs, 1)
+            .0
+            .iter()
+            .all(|&m| m == 0.0));
+        assert!(evaluate(&a.params, &a.layout, &obs, 1)
+            .0
+            .iter()
+            .any(|&m| m != 0.0));
     }
 
     #[test]

@@ -3,10 +3,12 @@
 //! its validation.
 
 use crate::data::mesh::MeshCollision;
+use crate::data::perturb::LabelPerturbation;
 use crate::env::config::GraspTaskConfig;
 use crate::eval::grasp_test::StabilityProtocol;
 use crate::rl::checkpoint::read_json;
 use crate::rl::ppo::PpoConfig;
+use crate::run::search::BaseSearch;
 use crate::sim::config::SimConfig;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -44,6 +46,18 @@ pub struct TrainConfig {
     /// 0; configs without it read as off).
     #[serde(default)]
     pub imitation: Imitation,
+    /// Before a fresh run's first iteration, fit `task.base_residual.base` to the run's labels
+    /// by the per-object search ([`crate::run::search::fit_base_controller`]; off unless its
+    /// generations are above 0; configs without it read as off).
+    #[serde(default)]
+    pub base_search: BaseSearch,
+    /// Train on perturbed copies of the labels: of each label's `envs_per_label` environments
+    /// the first keeps the label, the others get a copy moved within these bounds
+    /// ([`crate::data::perturb::perturb_label`], drawn once from the seed); the stability test
+    /// during training scores the unperturbed ones (None, the default: every environment has
+    /// the label).
+    #[serde(default)]
+    pub label_perturbation: Option<LabelPerturbation>,
 }
 
 /// Behaviour cloning of the scripted expert (`GraspEnv::expert_action`, set by `task.expert_*`)
@@ -118,6 +132,8 @@ impl Default for TrainConfig {
             seed: 1,
             curriculum: Curriculum::default(),
             imitation: Imitation::default(),
+            base_search: BaseSearch::default(),
+            label_perturbation: None,
         }
     }
 }
@@ -145,6 +161,24 @@ impl TrainConfig {
             .and_then(|()| check_count("imitation.epochs", self.imitation.epochs, 1, 10_000))
             .map_err(anyhow::Error::msg)?;
         mesh_collision(&self.mesh_collision)?;
+        self.base_search.validate()?;
+        if let Some(p) = &self.label_perturbation {
+            anyhow::ensure!(
+                (0.0..=0.1).contains(&p.wrist_m),
+                "label_perturbation.wrist_m: expected 0 to 0.1 m, got {}",
+                p.wrist_m
+            );
+            anyhow::ensure!(
+                (0.0..=1.0).contains(&p.finger_rad),
+                "label_perturbation.finger_rad: expected 0 to 1 rad, got {}",
+                p.finger_rad
+            );
+        }
+        anyhow::ensure!(
+            self.base_search.generations == 0 || self.task.base_residual.is_some(),
+            "base_search.generations: the search fits task.base_residual.base; set \
+             task.base_residual (or base_search.generations = 0)"
+        );
         Ok(())
     }
 

@@ -13,6 +13,7 @@ pub mod labels;
 pub mod metrics;
 pub mod policy;
 pub mod run_dir;
+pub mod search;
 pub mod table1;
 pub mod table2;
 pub mod tensorboard;

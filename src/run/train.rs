@@ -6,6 +6,8 @@
 //! motion phase driven by ψ, or by the grasp policy itself for Flat-RL), or a learned ψ (6 wrist
 //! actions) acting beside a frozen grasp policy.
 
+use crate::data::labels::GraspLabel;
+use crate::data::perturb::{perturb_label, LabelPerturbation};
 use crate::env::config::MotionController;
 use crate::env::reward::RewardTerms;
 use crate::env::vec_env::{replace_wrist_actions, VecEnv, VecStep};
@@ -17,14 +19,16 @@ use crate::rl::imitation::imitation_update;
 use crate::rl::normalizer::ObsNormalizer;
 use crate::rl::policy::evaluate;
 use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
-use crate::rng::Rng;
+use crate::rng::{Rng, Xorshift};
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::run::labels::load_labels;
 use crate::run::metrics::{truncate_csv, IterationMetrics};
 use crate::run::policy::{load_policy, MOTION_POLICY_FILE};
 use crate::run::run_dir::{newest_checkpoint, RunInputs};
+use crate::run::search::fit_base_controller;
 use crate::run::tensorboard::EventWriter;
 use crate::sim::hand_model::HandModel;
+use crate::sim::kinematics::Kinematics;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -89,12 +93,37 @@ impl Trainer {
     ) -> anyhow::Result<Self> {
         let data_dir = inputs.data.clone().or_else(crate::data::default_data_dir);
         let labels = load_labels(&inputs.labels, inputs.object, inputs.objects.as_deref())?;
+        let mut cfg = cfg;
+        let mut search_env_steps = 0;
+        if matches!(start, Start::Fresh { .. }) && cfg.base_search.generations > 0 {
+            let fit = fit_base_controller(
+                &cfg,
+                &labels,
+                data_dir.as_deref(),
+                threads,
+                &cfg.base_search,
+                &mut |line| eprintln!("{line}"),
+            )?;
+            if let Some(r) = &mut cfg.task.base_residual {
+                r.base = fit.controller;
+            }
+            search_env_steps = fit.env_steps;
+            // The run's config is the fitted one: evaluation and a resume use this base.
+            write_json_atomic(&dir.join("config.json"), &cfg)?;
+        }
+        let (env_labels, envs_per_label) = match &cfg.label_perturbation {
+            Some(p) => (
+                perturbed_copies(&labels, p, cfg.envs_per_label, cfg.seed),
+                1,
+            ),
+            None => (labels.clone(), cfg.envs_per_label),
+        };
         let mut venv = VecEnv::new(
             &HandModel::builtin_mano(),
             &cfg.sim,
             &cfg.task,
-            &labels,
-            cfg.envs_per_label,
+            &env_labels,
+            envs_per_label,
             data_dir.as_deref(),
             mesh_collision(&cfg.mesh_collision)?,
             threads,
@@ -109,7 +138,10 @@ impl Trainer {
             Start::Resume => resume_learner(dir, &cfg, &mut venv, obs_dim, act_dim)?,
             Start::Fresh { from } => {
                 let from = from.as_deref().filter(|_| matches!(role, Role::Grasp));
-                fresh_learner(&cfg, obs_dim, act_dim, from)?
+                let mut l = fresh_learner(&cfg, obs_dim, act_dim, from)?;
+                // The search's episodes count toward the run's steps.
+                l.env_steps = search_env_steps;
+                l
             }
         };
         truncate_csv(&dir.join("metrics.csv"), learner.iteration)?;
@@ -415,7 +447,12 @@ impl Trainer {
             false,
         )?
         .0;
-        Ok(GraspTestTotals::of(&results).success)
+        // With perturbed copies, only each label's first environment holds the label itself.
+        let scored: Vec<_> = match self.cfg.label_perturbation {
+            Some(_) => results.into_iter().step_by(per_label.max(1)).collect(),
+            None => results,
+        };
+        Ok(GraspTestTotals::of(&scored).success)
     }
 
     /// Writes `checkpoints/iter_NNNNN.json`, `checkpoints/latest.json` and the policy file.
@@ -440,6 +477,28 @@ impl Trainer {
         };
         write_json_atomic(&self.dir.join(policy_file), &self.policy())
     }
+}
+
+/// Each label then `copies − 1` perturbed copies of it (label-major, as [`VecEnv::new`] repeats
+/// labels), drawn from `seed`.
+fn perturbed_copies(
+    labels: &[GraspLabel],
+    p: &LabelPerturbation,
+    copies: usize,
+    seed: u64,
+) -> Vec<GraspLabel> {
+    let kin = Kinematics::new(&HandModel::builtin_mano());
+    let mut rng = Xorshift::new(seed ^ 0x7065_7274_7572_6220);
+    labels
+        .iter()
+        .flat_map(|l| {
+            let mut out = vec![l.clone()];
+            for _ in 1..copies {
+                out.push(perturb_label(l, p, &kin, &mut rng));
+            }
+            out
+        })
+        .collect()
 }
 
 /// A learner with its generator and counters, fresh or from a checkpoint.

@@ -1,0 +1,608 @@
+//! The ceiling search (`dgrasp search`): for one object's training labels, fit a label-tied base
+//! controller ([`BaseController`]) directly in the simulator by the cross-entropy method, scored
+//! by the stability test itself.
+//!
+//! Three figures come out of one run:
+//! - **per label** (the ceiling): each training label gets its own search; the share of labels
+//!   some controller holds bounds what any learner of this controller family reaches there;
+//! - **per object**: one controller for all training labels (the mean score over them), then
+//!   run on the test labels — a controller that needs nothing of an unseen label but the label;
+//! - **nearest label**: each test label run with the controller found for the training label
+//!   whose keypoints (object frame) lie closest to its own.
+
+use crate::data::episode::EpisodeRecord;
+use crate::data::labels::GraspLabel;
+use crate::env::base_controller::{BaseController, BASE_PARAMETERS, FINGERS};
+use crate::eval::grasp_test::{GraspTestResult, StabilityProtocol};
+use crate::eval::runner::{grasp_stability, Controller};
+use crate::rl::cem::Cem;
+use crate::rng::Rng;
+use crate::run::config::{mesh_collision, TrainConfig};
+use crate::run::labels::load_label_selection;
+use crate::sim::hand_model::HandModel;
+use anyhow::Context;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The search's start: the scripted expert that closes at step 35 with a 0.15 rad squeeze of
+/// the four fingers (the best expert setting on the MC training labels, `docs/RESULTS.md`).
+pub const START_CLOSE_STEP: f64 = 35.0;
+/// The start's squeeze of the index, middle, ring and little fingers (rad).
+pub const START_SQUEEZE_RAD: f64 = 0.15;
+
+/// What to search and how long.
+#[derive(Clone, Debug)]
+pub struct SearchRequest {
+    /// The training label file.
+    pub train_labels: PathBuf,
+    /// The test label file (the per-object and nearest-label controllers are run on it).
+    pub test_labels: Option<PathBuf>,
+    /// The reference data directory (meshes).
+    pub data: Option<PathBuf>,
+    /// A user objects file the labels' objects are also looked up in.
+    pub objects: Option<PathBuf>,
+    /// The object whose labels are searched.
+    pub object: u32,
+    /// `--set` overrides of the default config (physics, task schedule, approach fingers).
+    pub sets: Vec<String>,
+    /// Environment threads.
+    pub threads: usize,
+    /// Seed of the search's samples.
+    pub seed: u64,
+    /// Candidates per generation (per label in the per-label search).
+    pub population: usize,
+    /// Candidates the mean and spread are refitted to.
+    pub elite: usize,
+    /// Generations of the per-label search (it stops early once every label holds).
+    pub label_generations: usize,
+    /// Generations of the per-object search (0: none).
+    pub object_generations: usize,
+    /// Record every training label's episode under its best controller into this directory
+    /// (`episode_NNNN.npz`, NNNN the label's index in the file).
+    pub record: Option<PathBuf>,
+}
+
+/// One training label's search.
+#[derive(Clone, Debug, Serialize)]
+pub struct LabelSearch {
+    /// The label's index in the training file.
+    pub label: usize,
+    /// Some controller held the object through the test.
+    pub held: bool,
+    /// The best score: 2 when held, else the held share of the test window.
+    pub score: f64,
+    /// The best controller found.
+    pub controller: BaseController,
+    /// The generation (0-based) whose population first held.
+    pub held_at_generation: Option<usize>,
+    /// Environment steps this label's search had taken when it first held.
+    pub env_steps_to_hold: Option<u64>,
+}
+
+/// A controller's stability test on a label set.
+#[derive(Clone, Debug, Serialize)]
+pub struct SetScore {
+    /// Labels held.
+    pub held: usize,
+    /// Labels run.
+    pub labels: usize,
+    /// `held / labels`.
+    pub success: f64,
+    /// Indices (in their file) of the labels held.
+    pub held_labels: Vec<usize>,
+}
+
+/// What `dgrasp search` writes.
+#[derive(Clone, Debug, Serialize)]
+pub struct SearchReport {
+    /// The object searched.
+    pub object: u32,
+    /// The training label file.
+    pub train_labels: String,
+    /// The test label file.
+    pub test_labels: Option<String>,
+    /// The settings the episodes ran with.
+    pub config: TrainConfig,
+    /// The request's search sizes: population, elite, generations per label and per object.
+    pub population: usize,
+    /// Candidates refitted to.
+    pub elite: usize,
+    /// Per-label generations asked for.
+    pub label_generations: usize,
+    /// Per-object generations asked for.
+    pub object_generations: usize,
+    /// The start controller (the search's initial mean) on the training and test labels.
+    pub start: BaseController,
+    /// The start on the training labels.
+    pub start_train: SetScore,
+    /// The start on the test labels.
+    pub start_test: Option<SetScore>,
+    /// Every training label's own search.
+    pub per_label: Vec<LabelSearch>,
+    /// Share of training labels some controller held: the ceiling.
+    pub ceiling: f64,
+    /// Environment steps of the per-label search.
+    pub per_label_env_steps: u64,
+    /// Wall-clock seconds of the per-label search.
+    pub per_label_seconds: f64,
+    /// The per-object controller (None without a per-object search).
+    pub object_controller: Option<BaseController>,
+    /// It on the training labels.
+    pub object_train: Option<SetScore>,
+    /// It on the test labels.
+    pub object_test: Option<SetScore>,
+    /// Environment steps of the per-object search.
+    pub object_env_steps: u64,
+    /// Wall-clock seconds of the per-object search.
+    pub object_seconds: f64,
+    /// Test labels run with their nearest training label's controller.
+    pub nearest_label_test: Option<SetScore>,
+}
+
+/// The stability-test score a search maximises: 2 for a label held, else the share of the
+/// scored window it was held for.
+pub fn search_score(result: &GraspTestResult, protocol: &StabilityProtocol) -> f64 {
+    if result.success {
+        2.0
+    } else {
+        result.held_steps as f64 / protocol.window.max(1) as f64
+    }
+}
+
+/// The search's context: the settings, the hand, the schedule.
+struct Episodes<'a> {
+    cfg: &'a TrainConfig,
+    model: HandModel,
+    protocol: StabilityProtocol,
+    data: Option<&'a Path>,
+    threads: usize,
+}
+
+impl Episodes<'_> {
+    /// Control steps of one stability-test episode.
+    fn steps(&self) -> u64 {
+        (self.protocol.grasp_steps + self.protocol.test_steps) as u64
+    }
+
+    /// Runs `labels[i]` under `controllers[i]` for every i: one stability test each.
+    fn run(
+        &self,
+        labels: &[GraspLabel],
+        controllers: &[BaseController],
+    ) -> anyhow::Result<Vec<GraspTestResult>> {
+        Ok(self.run_recorded(labels, controllers, false)?.0)
+    }
+
+    /// As [`Self::run`], with every episode's record when `record`.
+    fn run_recorded(
+        &self,
+        labels: &[GraspLabel],
+        controllers: &[BaseController],
+        record: bool,
+    ) -> anyhow::Result<(Vec<GraspTestResult>, Vec<EpisodeRecord>)> {
+        let mut venv = crate::env::vec_env::VecEnv::new(
+            &self.model,
+            &self.cfg.sim,
+            &self.cfg.task,
+            labels,
+            1,
+            self.data,
+            mesh_collision(&self.cfg.mesh_collision)?,
+            self.threads,
+            self.cfg.seed,
+        )?;
+        Ok(grasp_stability(
+            &mut venv,
+            &Controller::Base(controllers),
+            &self.protocol,
+            |i| i,
+            None,
+            record,
+        )?)
+    }
+
+    /// `controller` on every label of `labels` (file indices `index`).
+    fn score_set(
+        &self,
+        labels: &[GraspLabel],
+        index: &[usize],
+        controllers: &[BaseController],
+    ) -> anyhow::Result<SetScore> {
+        let r = self.run(labels, controllers)?;
+        let held_labels: Vec<usize> = r
+            .iter()
+            .zip(index)
+            .filter(|(r, _)| r.success)
+            .map(|(_, &k)| k)
+            .collect();
+        Ok(SetScore {
+            held: held_labels.len(),
+            labels: labels.len(),
+            success: held_labels.len() as f64 / labels.len().max(1) as f64,
+            held_labels,
+        })
+    }
+}
+
+/// The search's initial mean, spread and bounds (close step, five squeezes, wrist offset,
+/// rotation guidance).
+fn search_space(grasp_steps: usize) -> Cem {
+    let s = START_SQUEEZE_RAD;
+    let mut mean = vec![START_CLOSE_STEP.min(grasp_steps as f64)];
+    mean.extend([s, s, s, s, 0.0]);
+    mean.extend([0.0; 3]);
+    mean.push(0.0);
+    let mut std = vec![10.0];
+    std.extend([0.1; FINGERS]);
+    std.extend([0.01; 3]);
+    std.push(0.3);
+    let mut lower = vec![0.0];
+    lower.extend([-0.2; FINGERS]);
+    lower.extend([-0.04; 3]);
+    lower.push(0.0);
+    let mut upper = vec![grasp_steps as f64];
+    upper.extend([0.6; FINGERS]);
+    upper.extend([0.04; 3]);
+    upper.push(1.0);
+    Cem::new(mean, std, lower, upper)
+}
+
+fn to_array(v: &[f64]) -> [f64; BASE_PARAMETERS] {
+    let mut a = [0.0; BASE_PARAMETERS];
+    a.copy_from_slice(v);
+    a
+}
+
+/// The per-object search's sizes (`base_search` of a run's config).
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BaseSearch {
+    /// Generations (0: no search).
+    pub generations: usize,
+    /// Candidates per generation.
+    pub population: usize,
+    /// Candidates the mean and spread are refitted to.
+    pub elite: usize,
+}
+
+impl Default for BaseSearch {
+    fn default() -> Self {
+        Self {
+            generations: 0,
+            population: 16,
+            elite: 4,
+        }
+    }
+}
+
+impl BaseSearch {
+    /// Checks the sizes; the error names the key.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            self.generations <= 1000,
+            "base_search.generations: expected 0 to 1000, got {}",
+            self.generations
+        );
+        anyhow::ensure!(
+            (2..=10_000).contains(&self.population),
+            "base_search.population: expected 2 to 10000 candidates a generation, got {}",
+            self.population
+        );
+        anyhow::ensure!(
+            (1..=self.population).contains(&self.elite),
+            "base_search.elite: expected 1 to base_search.population ({}), got {}",
+            self.population,
+            self.elite
+        );
+        Ok(())
+    }
+}
+
+/// What the per-object search found.
+#[derive(Clone, Debug)]
+pub struct ObjectFit {
+    /// The best controller.
+    pub controller: BaseController,
+    /// Its mean score over the labels ([`search_score`]).
+    pub score: f64,
+    /// Environment steps the search took.
+    pub env_steps: u64,
+    /// Wall-clock seconds it took.
+    pub seconds: f64,
+}
+
+/// Fits one base controller to all of `labels` (mean [`search_score`] over them) by `search`'s
+/// generations of the cross-entropy method from the start controller; the settings, physics and
+/// schedule are `cfg`'s.
+pub fn fit_base_controller(
+    cfg: &TrainConfig,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    threads: usize,
+    search: &BaseSearch,
+    log: &mut dyn FnMut(&str),
+) -> anyhow::Result<ObjectFit> {
+    let ctx = Episodes {
+        cfg,
+        model: HandModel::builtin_mano(),
+        protocol: cfg.stability_protocol()?,
+        data,
+        threads,
+    };
+    fit_object(&ctx, labels, search, &mut Rng::new(cfg.seed), log)
+}
+
+fn fit_object(
+    ctx: &Episodes,
+    train: &[GraspLabel],
+    search: &BaseSearch,
+    rng: &mut Rng,
+    log: &mut dyn FnMut(&str),
+) -> anyhow::Result<ObjectFit> {
+    let clock = Instant::now();
+    let approach = ctx.cfg.task.expert_approach_fingers;
+    let mut cem = search_space(ctx.protocol.grasp_steps);
+    let mut env_steps = 0u64;
+    let mut best: Option<(f64, BaseController)> = None;
+    for generation in 0..search.generations {
+        let candidates = cem.sample(search.population, rng);
+        let controllers: Vec<BaseController> = candidates
+            .iter()
+            .map(|v| BaseController::from_vector(&to_array(v), approach))
+            .collect();
+        let labels: Vec<GraspLabel> = controllers
+            .iter()
+            .flat_map(|_| train.iter().cloned())
+            .collect();
+        let each: Vec<BaseController> = controllers
+            .iter()
+            .flat_map(|c| std::iter::repeat_n(*c, train.len()))
+            .collect();
+        let results = ctx.run(&labels, &each)?;
+        env_steps += labels.len() as u64 * ctx.steps();
+        let scores: Vec<f64> = results
+            .chunks(train.len().max(1))
+            .map(|r| {
+                r.iter()
+                    .map(|r| search_score(r, &ctx.protocol))
+                    .sum::<f64>()
+                    / r.len() as f64
+            })
+            .collect();
+        for (j, &score) in scores.iter().enumerate() {
+            if best.is_none_or(|(b, _)| score > b) {
+                best = Some((score, controllers[j]));
+            }
+        }
+        cem.update(&candidates, &scores, search.elite);
+        log(&format!(
+            "base search, generation {generation}: best mean score {:.3}, {:.2} M env steps, {:.0} s",
+            best.map_or(0.0, |b| b.0),
+            env_steps as f64 * 1e-6,
+            clock.elapsed().as_secs_f64()
+        ));
+    }
+    let start = BaseController::from_vector(
+        &to_array(&search_space(ctx.protocol.grasp_steps).mean),
+        approach,
+    );
+    let (score, controller) = best.unwrap_or((0.0, start));
+    Ok(ObjectFit {
+        controller,
+        score,
+        env_steps,
+        seconds: clock.elapsed().as_secs_f64(),
+    })
+}
+
+/// Mean distance (m) between two labels' 21 keypoints in their object's frame.
+fn keypoint_distance(a: &GraspLabel, b: &GraspLabel) -> f64 {
+    let n = a
+        .keypoints_object
+        .len()
+        .min(b.keypoints_object.len())
+        .max(1);
+    a.keypoints_object
+        .iter()
+        .zip(&b.keypoints_object)
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .sum::<f64>()
+        / n as f64
+}
+
+/// Runs the search of `req`; `log` receives one line per generation.
+pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<SearchReport> {
+    let sets: Vec<&str> = req.sets.iter().map(String::as_str).collect();
+    let cfg = TrainConfig::default().with_sets(&sets)?;
+    cfg.validate()?;
+    anyhow::ensure!(
+        req.population >= 2,
+        "--population: expected at least 2 candidates a generation, got {}",
+        req.population
+    );
+    anyhow::ensure!(
+        (1..=req.population).contains(&req.elite),
+        "--elite: expected 1 to --population ({}), got {}",
+        req.population,
+        req.elite
+    );
+    let objects = req.objects.as_deref();
+    let (train_index, train) =
+        load_label_selection(&req.train_labels, Some(req.object), None, objects)?;
+    let test = match &req.test_labels {
+        Some(p) => Some(load_label_selection(p, Some(req.object), None, objects)?),
+        None => None,
+    };
+    let ctx = Episodes {
+        cfg: &cfg,
+        model: HandModel::builtin_mano(),
+        protocol: cfg.stability_protocol()?,
+        data: req.data.as_deref(),
+        threads: req.threads,
+    };
+    let approach = cfg.task.expert_approach_fingers;
+    let space = search_space(ctx.protocol.grasp_steps);
+    let start = BaseController::from_vector(&to_array(&space.mean), approach);
+    let start_train = ctx.score_set(&train, &train_index, &vec![start; train.len()])?;
+    let start_test = match &test {
+        Some((idx, l)) => Some(ctx.score_set(l, idx, &vec![start; l.len()])?),
+        None => None,
+    };
+    log(&format!(
+        "object {}: start controller holds {}/{} training labels{}",
+        req.object,
+        start_train.held,
+        start_train.labels,
+        start_test.as_ref().map_or(String::new(), |s| format!(
+            ", {}/{} test labels",
+            s.held, s.labels
+        ))
+    ));
+
+    // Per label: every label's population in one batch of environments.
+    let clock = Instant::now();
+    let mut rng = Rng::new(req.seed);
+    let p = req.population;
+    let mut searches: Vec<Cem> = vec![space.clone(); train.len()];
+    let mut per_label: Vec<LabelSearch> = train_index
+        .iter()
+        .map(|&label| LabelSearch {
+            label,
+            held: false,
+            score: f64::NEG_INFINITY,
+            controller: start,
+            held_at_generation: None,
+            env_steps_to_hold: None,
+        })
+        .collect();
+    let mut per_label_env_steps = 0u64;
+    for generation in 0..req.label_generations {
+        // Labels already held are done: only the others get a population.
+        let open: Vec<usize> = (0..train.len()).filter(|&k| !per_label[k].held).collect();
+        if open.is_empty() {
+            break;
+        }
+        let candidates: Vec<Vec<Vec<f64>>> = open
+            .iter()
+            .map(|&k| searches[k].sample(p, &mut rng))
+            .collect();
+        let controllers: Vec<BaseController> = candidates
+            .iter()
+            .flatten()
+            .map(|v| BaseController::from_vector(&to_array(v), approach))
+            .collect();
+        let batch: Vec<GraspLabel> = open
+            .iter()
+            .flat_map(|&k| std::iter::repeat_n(train[k].clone(), p))
+            .collect();
+        let results = ctx.run(&batch, &controllers)?;
+        per_label_env_steps += batch.len() as u64 * ctx.steps();
+        for (j, &k) in open.iter().enumerate() {
+            let scores: Vec<f64> = results[j * p..(j + 1) * p]
+                .iter()
+                .map(|r| search_score(r, &ctx.protocol))
+                .collect();
+            let s = &mut per_label[k];
+            for (i, &score) in scores.iter().enumerate() {
+                if score > s.score {
+                    s.score = score;
+                    s.controller = controllers[j * p + i];
+                }
+                if score >= 2.0 && !s.held {
+                    s.held = true;
+                    s.held_at_generation = Some(generation);
+                    s.env_steps_to_hold = Some((generation as u64 + 1) * p as u64 * ctx.steps());
+                }
+            }
+            searches[k].update(&candidates[j], &scores, req.elite);
+        }
+        let held = per_label.iter().filter(|s| s.held).count();
+        log(&format!(
+            "per label, generation {generation}: {held}/{} held, {:.2} M env steps, {:.0} s",
+            train.len(),
+            per_label_env_steps as f64 * 1e-6,
+            clock.elapsed().as_secs_f64()
+        ));
+    }
+    let per_label_seconds = clock.elapsed().as_secs_f64();
+    if let Some(dir) = &req.record {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+        let best: Vec<BaseController> = per_label.iter().map(|s| s.controller).collect();
+        let (_, records) = ctx.run_recorded(&train, &best, true)?;
+        for (mut r, &label) in records.into_iter().zip(&train_index) {
+            r.label = label;
+            let path = dir.join(format!("episode_{label:04}.npz"));
+            r.write(&path)
+                .with_context(|| format!("{}: writing the episode", path.display()))?;
+        }
+    }
+    let ceiling =
+        per_label.iter().filter(|s| s.held).count() as f64 / per_label.len().max(1) as f64;
+
+    // Per object: one controller scored on every training label.
+    let fit = if req.object_generations > 0 {
+        let search = BaseSearch {
+            generations: req.object_generations,
+            population: p,
+            elite: req.elite,
+        };
+        Some(fit_object(&ctx, &train, &search, &mut rng, log)?)
+    } else {
+        None
+    };
+    let object_seconds = fit.as_ref().map_or(0.0, |f| f.seconds);
+    let object_env_steps = fit.as_ref().map_or(0, |f| f.env_steps);
+    let object_controller = fit.map(|f| f.controller);
+    let object_train = match object_controller {
+        Some(c) => Some(ctx.score_set(&train, &train_index, &vec![c; train.len()])?),
+        None => None,
+    };
+    let (object_test, nearest_label_test) = match (&test, object_controller) {
+        (Some((idx, l)), c) => {
+            let object_test = match c {
+                Some(c) => Some(ctx.score_set(l, idx, &vec![c; l.len()])?),
+                None => None,
+            };
+            let nearest: Vec<BaseController> = l
+                .iter()
+                .map(|t| {
+                    let k = (0..train.len())
+                        .min_by(|&a, &b| {
+                            keypoint_distance(t, &train[a])
+                                .total_cmp(&keypoint_distance(t, &train[b]))
+                        })
+                        .unwrap_or(0);
+                    per_label.get(k).map_or(start, |s| s.controller)
+                })
+                .collect();
+            (object_test, Some(ctx.score_set(l, idx, &nearest)?))
+        }
+        (None, _) => (None, None),
+    };
+    Ok(SearchReport {
+        object: req.object,
+        train_labels: req.train_labels.display().to_string(),
+        test_labels: req.test_labels.as_ref().map(|p| p.display().to_string()),
+        config: cfg.clone(),
+        population: req.population,
+        elite: req.elite,
+        label_generations: req.label_generations,
+        object_generations: req.object_generations,
+        start,
+        start_train,
+        start_test,
+        per_label,
+        ceiling,
+        per_label_env_steps,
+        per_label_seconds,
+        object_controller,
+        object_train,
+        object_test,
+        object_env_steps,
+        object_seconds,
+        nearest_label_test,
+    })
+}

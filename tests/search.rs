@@ -1,0 +1,92 @@
+//! `dgrasp search` through the binary: the ceiling search's report is consistent with itself.
+
+mod cli_run;
+use cli_run::{dgrasp, dgrasp_ok};
+
+/// On the demo labels of object 101, with the training file also as the test file: every label's
+/// search tries the start controller first, so the ceiling is at least the start's share; each
+/// test label's nearest training label is itself, so the nearest-label controllers hold exactly
+/// the labels the per-label search held; the per-object controller's training score is its own.
+#[test]
+fn the_search_report_agrees_with_itself() {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("search.json");
+    let record = tmp.path().join("episodes");
+    dgrasp_ok([
+        "search",
+        "--labels",
+        "assets/labels/demo_labels.npz",
+        "--test-labels",
+        "assets/labels/demo_labels.npz",
+        "--object",
+        "101",
+        "--population",
+        "3",
+        "--elite",
+        "1",
+        "--label-generations",
+        "2",
+        "--object-generations",
+        "1",
+        "--threads",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
+        "--record",
+        record.to_str().unwrap(),
+    ]);
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let per_label = r["per_label"].as_array().unwrap();
+    assert_eq!(per_label.len(), 8);
+    let held: Vec<u64> = per_label
+        .iter()
+        .filter(|s| s["held"].as_bool().unwrap())
+        .map(|s| s["label"].as_u64().unwrap())
+        .collect();
+    let ceiling = r["ceiling"].as_f64().unwrap();
+    assert!((ceiling - held.len() as f64 / 8.0).abs() < 1e-12);
+    assert!(ceiling >= r["start_train"]["success"].as_f64().unwrap());
+    let nearest: Vec<u64> = r["nearest_label_test"]["held_labels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(nearest, held);
+    assert_eq!(r["object_train"], r["object_test"]);
+    for s in per_label {
+        let label = s["label"].as_u64().unwrap();
+        assert!(record.join(format!("episode_{label:04}.npz")).is_file());
+        // A label held says when; one not held says nothing.
+        assert_eq!(
+            s["held"].as_bool().unwrap(),
+            !s["held_at_generation"].is_null()
+        );
+    }
+}
+
+/// The search runs on one object and refuses sizes it cannot use, naming the option.
+#[test]
+fn the_search_refuses_a_missing_object_and_bad_sizes() {
+    let out = dgrasp(["search", "--labels", "assets/labels/demo_labels.npz"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--object"));
+    for (flag, value, expected) in [
+        ("--population", "1", "--population"),
+        ("--elite", "0", "--elite"),
+    ] {
+        let out = dgrasp([
+            "search",
+            "--labels",
+            "assets/labels/demo_labels.npz",
+            "--object",
+            "101",
+            flag,
+            value,
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flag} {value}: {err}");
+        assert!(err.contains(expected), "{flag} {value}: {err}");
+    }
+}
