@@ -5,7 +5,7 @@
 //! entries of a zoo share one physics and stability protocol (a zoo is evaluated at one), and the
 //! zoo's index names every entry.
 
-use dgrasp::rl::checkpoint::read_json;
+use dgrasp::io::json::read_json;
 use dgrasp::run::policy::{load_policy, PolicyInCheckpoint};
 use dgrasp::run::zoo::zoo_policies;
 use std::path::Path;

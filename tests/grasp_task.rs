@@ -127,7 +127,7 @@ fn resume_continues_bit_for_bit_and_checkpoints_round_trip() {
 
     // A checkpoint read back acts identically.
     let p: dgrasp::rl::checkpoint::PolicySnapshot =
-        dgrasp::rl::checkpoint::read_json(&straight.join("policy.json")).unwrap();
+        dgrasp::io::json::read_json(&straight.join("policy.json")).unwrap();
     let obs: Vec<f32> = (0..p.layout.obs_dim)
         .map(|i| (i as f32 * 0.37).sin())
         .collect();

@@ -274,7 +274,7 @@ fn train_motion_learned_psi_writes_a_wrist_policy_that_eval_uses() {
     let params = |p: &str| {
         let file = std::path::Path::new(p);
         let policy: dgrasp::rl::checkpoint::PolicySnapshot =
-            dgrasp::rl::checkpoint::read_json(file).unwrap();
+            dgrasp::io::json::read_json(file).unwrap();
         policy
             .params
             .iter()

@@ -209,3 +209,139 @@ fn render_sizes_beyond_their_bounds_are_refused() {
         &["--width"],
     );
 }
+
+/// Names that become path components (here a user object's, which names its zoo directory
+/// `<id>_<name>/`) are one segment; masses and sizes a user object gives are physical.
+#[test]
+fn user_objects_that_would_escape_out_or_mean_nothing_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let write = |name: &str, mass: f64, dims: [f64; 3]| {
+        let f = tmp.path().join(format!(
+            "objects_{}.json",
+            mass.to_bits() ^ dims[0].to_bits()
+        ));
+        let o = serde_json::json!({"objects": [
+            {"id": 201, "name": name, "mass": mass, "collision": "box", "dims": dims}
+        ]});
+        std::fs::write(&f, o.to_string()).unwrap();
+        f
+    };
+    let out = tmp.path().join("zoo");
+    for (file, needle) in [
+        (write("../escape", 0.2, [0.05; 3]), "object name"),
+        (write("a/b", 0.2, [0.05; 3]), "object name"),
+        (write("..", 0.2, [0.05; 3]), "object name"),
+        (write("tiny", 1e-300, [0.05; 3]), "mass"),
+        (write("huge", 1e6, [0.05; 3]), "mass"),
+        (write("inside_out", 0.2, [-0.05, 0.05, 0.05]), "dims[0]"),
+    ] {
+        let f = file.to_str().unwrap();
+        refused(
+            &[
+                "eval",
+                "--policy",
+                "gt-pd",
+                "--objects",
+                f,
+                "--object",
+                "101",
+            ],
+            &[needle],
+        );
+        refused(
+            &[
+                "train-grasp",
+                "--objects",
+                f,
+                "--shard",
+                "0/1",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &[needle],
+        );
+    }
+    assert!(!tmp.path().join("escape").exists());
+    assert!(!out.exists(), "nothing written for a refused objects file");
+}
+
+/// A run directory is never mixed with another run: a fresh `--out` over a run is refused
+/// (`--overwrite` starts afresh there), a second process on a run in use is refused, and
+/// `import-policy` does not write into a directory that holds files.
+#[test]
+fn run_directories_are_not_overwritten_or_shared() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let r = run.to_str().unwrap();
+    fn train<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+        let mut args = vec!["train-grasp", "--iterations", "0", "--envs-per-label", "1"];
+        args.extend_from_slice(extra);
+        args
+    }
+    dgrasp_ok(train(&["--out", r]));
+    let config = std::fs::read(run.join("config.json")).unwrap();
+    refused(
+        &train(&["--out", r, "--seed", "9"]),
+        &["--resume", "--overwrite"],
+    );
+    assert_eq!(std::fs::read(run.join("config.json")).unwrap(), config);
+    dgrasp_ok(train(&["--out", r, "--seed", "9", "--overwrite"]));
+    assert_ne!(std::fs::read(run.join("config.json")).unwrap(), config);
+    // Files that are not a run's are never removed.
+    std::fs::write(run.join("notes.txt"), "mine").unwrap();
+    refused(&train(&["--out", r, "--overwrite"]), &["notes.txt"]);
+    assert!(run.join("notes.txt").exists());
+    std::fs::remove_file(run.join("notes.txt")).unwrap();
+    // Another process holds the run: resuming it is refused.
+    let held = dgrasp::run::run_dir::RunLock::acquire(&run).unwrap();
+    refused(&["train-grasp", "--resume", r], &["another dgrasp process"]);
+    drop(held);
+    dgrasp_ok(["train-grasp", "--resume", r, "--iterations", "0"]);
+    // import-policy into a directory that holds files.
+    refused(
+        &[
+            "import-policy",
+            "../shared/data/policies/missing.pt",
+            "--out",
+            r,
+        ],
+        &["already holds files"],
+    );
+}
+
+/// `bench ppo --torch-python` hands the interpreter a script it created exclusively under a
+/// random name (no planted file at a guessable path is followed) and removes it afterwards.
+#[test]
+fn the_torch_bench_script_is_an_exclusive_temp_file() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let seen = tmp.path().join("seen.txt");
+    let fake = tmp.path().join("python");
+    std::fs::write(
+        &fake,
+        format!(
+            "#!/bin/sh\nif [ -f \"$1\" ] && [ ! -L \"$1\" ]; then echo \"$1\" > {}; fi\nexit 3\n",
+            seen.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let o = dgrasp([
+        "bench",
+        "ppo",
+        "--envs",
+        "2",
+        "--steps",
+        "4",
+        "--rounds",
+        "1",
+        "--torch-python",
+        fake.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let script = std::fs::read_to_string(&seen).expect("the script was a regular file");
+    let script = Path::new(script.trim());
+    let name = script.file_name().unwrap().to_string_lossy().into_owned();
+    assert!(name.starts_with("dgrasp_ppo_update_torch_") && name.ends_with(".py"));
+    assert!(!script.exists(), "the script is removed after the run");
+}

@@ -70,10 +70,16 @@ fn torch_ppo_median(
     obs_dim: usize,
     rounds: usize,
 ) -> anyhow::Result<f64> {
-    let script =
-        std::env::temp_dir().join(format!("dgrasp_ppo_update_torch_{}.py", std::process::id()));
-    std::fs::write(&script, TORCH_PPO_SCRIPT)
-        .with_context(|| format!("writing {}", script.display()))?;
+    // Created exclusively with a random name: a file planted at a guessable path is never
+    // followed or overwritten. Removed when `file` drops.
+    let mut file = tempfile::Builder::new()
+        .prefix("dgrasp_ppo_update_torch_")
+        .suffix(".py")
+        .tempfile()
+        .context("creating the PyTorch script's temp file")?;
+    std::io::Write::write_all(&mut file, TORCH_PPO_SCRIPT.as_bytes())
+        .with_context(|| format!("writing {}", file.path().display()))?;
+    let script = file.path().to_path_buf();
     let out = std::process::Command::new(python)
         .arg(&script)
         .args(["--envs", &envs.to_string(), "--steps", &steps.to_string()])
@@ -85,7 +91,7 @@ fn torch_ppo_median(
         ])
         .output()
         .with_context(|| format!("running {}", python.display()));
-    let _ = std::fs::remove_file(&script);
+    drop(file);
     let out = out?;
     anyhow::ensure!(
         out.status.success(),

@@ -3,7 +3,7 @@
 
 use crate::env::features::FEATURE_DIM;
 use crate::env::ACTION_DIM;
-use crate::rl::checkpoint::write_json_atomic;
+use crate::io::json::write_json_atomic;
 use crate::rl::torch_import::import_raisim_gym_policy;
 use crate::run::config::TrainConfig;
 use std::path::PathBuf;
@@ -21,6 +21,12 @@ pub struct ImportPolicyArgs {
 /// Runs `dgrasp import-policy`: the networks and std are taken as they are; the task settings
 /// written beside them are this project's defaults (the reference's configuration).
 pub fn run(a: ImportPolicyArgs) -> anyhow::Result<()> {
+    let holds = std::fs::read_dir(&a.out).is_ok_and(|mut d| d.next().is_some());
+    anyhow::ensure!(
+        !holds,
+        "{}: already holds files; import into a new or empty directory",
+        a.out.display()
+    );
     let policy = import_raisim_gym_policy(&a.checkpoint, FEATURE_DIM, ACTION_DIM)?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", a.out.display()))?;

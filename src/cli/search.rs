@@ -101,7 +101,7 @@ pub fn run(a: SearchArgs) -> anyhow::Result<()> {
         fmt(&report.nearest_label_test)
     );
     if let Some(path) = &a.json {
-        crate::rl::checkpoint::write_json_atomic(path, &report)?;
+        crate::io::json::write_json_atomic(path, &report)?;
         eprintln!("wrote {}", path.display());
     }
     Ok(())

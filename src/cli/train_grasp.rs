@@ -6,7 +6,9 @@ use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
 use crate::run::config::TrainConfig;
 use crate::run::metrics::IterationMetrics;
-use crate::run::run_dir::{create_run_dir, default_run_dir, read_run_dir, RunInputs};
+use crate::run::run_dir::{
+    create_run_dir, default_run_dir, read_run_dir, ExistingRun, RunInputs, RunLock,
+};
 use crate::run::train::{Start, Trainer};
 use crate::run::zoo::{object_runs, start_or_resume, warm_start_policy};
 use crate::shard::{Shard, ShardOrder};
@@ -41,6 +43,10 @@ pub struct TrainGraspArgs {
     /// Continue the run in this directory from its last checkpoint.
     #[arg(long)]
     resume: Option<PathBuf>,
+    /// Start afresh in an `--out` that holds a run: its files (config, checkpoints, metrics,
+    /// events, policy) are removed first. Without it such a directory is refused.
+    #[arg(long)]
+    overwrite: bool,
     /// Start from this policy's networks and std (a run or policy directory, or a
     /// `policy.json`/checkpoint file) instead of a fresh initialisation; the optimiser starts
     /// fresh. The observation statistics come along when the policy has them. A zoo
@@ -84,6 +90,7 @@ fn refuse_resume_conflicts(args: &TrainGraspArgs) -> anyhow::Result<()> {
         ("--objects", args.source.objects.is_some()),
         ("--out", args.out.is_some()),
         ("--from", args.from.is_some()),
+        ("--overwrite", args.overwrite),
     ]
     .iter()
     .filter(|(_, given)| *given)
@@ -98,18 +105,31 @@ fn refuse_resume_conflicts(args: &TrainGraspArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A run to train: its directory (locked for this process), config, inputs and start.
+struct Prepared {
+    dir: PathBuf,
+    lock: RunLock,
+    cfg: TrainConfig,
+    inputs: RunInputs,
+    start: Start,
+}
+
 /// The run directory, config and inputs of a new run (created on disk) or of the run to resume.
-fn prepare(
-    args: &TrainGraspArgs,
-    preset: &[&str],
-) -> anyhow::Result<(PathBuf, TrainConfig, RunInputs, Start)> {
+fn prepare(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<Prepared> {
     if let Some(dir) = &args.resume {
         refuse_resume_conflicts(args)?;
+        let lock = RunLock::acquire(dir)?;
         let (mut cfg, inputs) = read_run_dir(dir)?;
         if let Some(n) = args.iterations {
             cfg.iterations = n;
         }
-        return Ok((dir.clone(), cfg, inputs, Start::Resume));
+        return Ok(Prepared {
+            dir: dir.clone(),
+            lock,
+            cfg,
+            inputs,
+            start: Start::Resume,
+        });
     }
     let cfg = fresh_config(args, preset)?;
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
@@ -120,11 +140,22 @@ fn prepare(
         args.source.data.as_deref(),
         args.source.objects.as_deref(),
     );
-    create_run_dir(&dir, &cfg, &inputs)?;
+    let existing = if args.overwrite {
+        ExistingRun::Overwrite
+    } else {
+        ExistingRun::Refuse
+    };
     let start = Start::Fresh {
         from: warm_start_policy(args.from.as_deref(), args.source.object)?,
     };
-    Ok((dir, cfg, inputs, start))
+    let lock = create_run_dir(&dir, &cfg, &inputs, existing)?;
+    Ok(Prepared {
+        dir,
+        lock,
+        cfg,
+        inputs,
+        start,
+    })
 }
 
 /// The config of a new run: `--config` or the built-in one, the preset and `--set` overrides,
@@ -153,9 +184,9 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
     if let Some(spec) = &args.shard {
         return train_shard(&args, spec, command, preset);
     }
-    let (dir, cfg, inputs, start) = prepare(&args, preset)?;
+    let p = prepare(&args, preset)?;
     let threads = crate::cli::threads_or_all(args.threads);
-    train_run(&dir, cfg, &inputs, threads, start, command)
+    train_run(&p.dir, p.lock, p.cfg, &p.inputs, threads, p.start, command)
 }
 
 /// `--shard`: the shard's objects one after another, each in its own run directory under
@@ -209,8 +240,8 @@ fn train_shard(
             args.source.objects.as_deref(),
         );
         let from = warm_start_policy(args.from.as_deref(), Some(run.object))?;
-        let (cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, from)?;
-        train_run(&run.dir, cfg, &inputs, threads, start, command)?;
+        let (lock, cfg, start) = start_or_resume(&run.dir, &cfg, &inputs, from)?;
+        train_run(&run.dir, lock, cfg, &inputs, threads, start, command)?;
     }
     Ok(())
 }
@@ -218,6 +249,7 @@ fn train_shard(
 /// Trains the run in `dir` to its configured iterations, printing a progress line each.
 fn train_run(
     dir: &Path,
+    lock: RunLock,
     cfg: TrainConfig,
     inputs: &RunInputs,
     threads: usize,
@@ -225,7 +257,7 @@ fn train_run(
     command: &str,
 ) -> anyhow::Result<()> {
     let resumed = matches!(start, Start::Resume);
-    let mut trainer = Trainer::open(dir, cfg, inputs, threads, start)?;
+    let mut trainer = Trainer::open(dir, lock, cfg, inputs, threads, start)?;
     let cfg = trainer.config();
     eprintln!(
         "{command}: {} labels × {} = {} envs, {} steps/episode, {threads} threads, run dir {}",

@@ -113,6 +113,12 @@ fn parse_catalogue(csv: &str) -> Vec<ObjectInfo> {
     out
 }
 
+/// The lightest object mass accepted (kg): below it an object barely feels gravity, and a
+/// stability test of it means nothing.
+pub const MIN_OBJECT_MASS_KG: f64 = 1e-3;
+/// The heaviest object mass accepted (kg).
+pub const MAX_OBJECT_MASS_KG: f64 = 100.0;
+
 /// The objects labels may refer to: the built-in DexYCB and demo objects plus any user objects
 /// (arbitrary OBJ meshes or primitives) read from a JSON file.
 #[derive(Clone, Debug, PartialEq)]
@@ -161,12 +167,24 @@ impl Catalogue {
                     o.id
                 );
             }
-            if o.mass.is_nan() || o.mass <= 0.0 {
+            // The name becomes a directory of a zoo (`<id>_<name>/`).
+            crate::io::path::path_component(&o.name, "object name")
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            if !(MIN_OBJECT_MASS_KG..=MAX_OBJECT_MASS_KG).contains(&o.mass) {
                 anyhow::bail!(
-                    "{}: object {}: mass {} kg, expected > 0",
+                    "{}: object {}: mass {} kg, expected {MIN_OBJECT_MASS_KG} to \
+                     {MAX_OBJECT_MASS_KG} kg (what a hand can lift)",
                     path.display(),
                     o.name,
                     o.mass
+                );
+            }
+            if let Some(k) = o.dims.iter().position(|d| !d.is_finite() || *d < 0.0) {
+                anyhow::bail!(
+                    "{}: object {}: dims[{k}] = {} m, expected a finite size ≥ 0",
+                    path.display(),
+                    o.name,
+                    o.dims[k]
                 );
             }
             let needs_mesh = matches!(

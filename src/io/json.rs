@@ -1,7 +1,21 @@
-//! JSON helpers shared by run directories and evaluation reports: a content fingerprint, NaN
-//! through JSON (written as `null`, read back as NaN), and the key at which two documents differ.
+//! JSON helpers shared by run directories and evaluation reports: reading and atomic writing,
+//! a content fingerprint, NaN through JSON (written as `null`, read back as NaN), and the key at
+//! which two documents differ.
 
-use serde::{Deserialize, Deserializer};
+use serde::{de::DeserializeOwned, Deserialize, Deserializer, Serialize};
+use std::path::Path;
+
+/// Writes `value` as JSON to `path` atomically.
+pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
+    crate::io::write_atomic(path, serde_json::to_string(value)?.as_bytes())
+}
+
+/// Reads JSON from `path`; errors name the file.
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: invalid: {e}", path.display()))
+}
 
 /// 64-bit FNV-1a of `bytes`, as 16 hex digits: a cheap fingerprint that tells whether two
 /// files or parameter sets are the same (not a cryptographic hash).

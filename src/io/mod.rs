@@ -2,13 +2,15 @@
 //! and joblib-pickled array dicts ([`array_file`]), and the safe pickle reader ([`pickle`]) that
 //! both the label loader and the PyTorch policy importer use; JSON helpers ([`json`]:
 //! fingerprints, NaN as `null`, where two documents differ); f32 vectors packed into JSON as
-//! base64 ([`packed_f32`]); atomic writes ([`write_atomic`]).
+//! base64 ([`packed_f32`]); atomic writes ([`write_atomic`]); names checked to be one path
+//! component ([`path::path_component`]).
 
 pub mod array;
 pub mod array_file;
 pub mod atomic;
 pub mod json;
 pub mod packed_f32;
+pub mod path;
 pub mod pickle;
 
 pub use array::Array;

@@ -7,8 +7,7 @@ use crate::rl::normalizer::ObsNormalizer;
 use crate::rl::policy::{evaluate, PolicyLayout};
 use crate::rl::ppo::LearnerState;
 use crate::rng::Rng;
-use serde::{de::DeserializeOwned, Deserialize, Serialize};
-use std::path::Path;
+use serde::{Deserialize, Serialize};
 
 /// A trained policy: the networks, their std, and the observation statistics if used.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -76,16 +75,4 @@ impl<E> Checkpoint<E> {
             normalizer: self.normalizer.clone(),
         }
     }
-}
-
-/// Writes `value` as JSON to `path` atomically.
-pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    crate::io::write_atomic(path, serde_json::to_string(value)?.as_bytes())
-}
-
-/// Reads JSON from `path`; errors name the file.
-pub fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: invalid: {e}", path.display()))
 }

@@ -4,7 +4,7 @@
 //! ties). How the zoo's entries are chosen.
 
 use crate::io::atomic::write_atomic;
-use crate::rl::checkpoint::read_json;
+use crate::io::json::read_json;
 use crate::run::config::TrainConfig;
 use crate::run::evaluate::{stability_test, EvalInputs, StabilityRequest};
 use crate::run::labels::load_labels;

@@ -6,7 +6,7 @@ use crate::data::mesh::MeshCollision;
 use crate::data::perturb::LabelPerturbation;
 use crate::env::config::GraspTaskConfig;
 use crate::eval::grasp_test::StabilityProtocol;
-use crate::rl::checkpoint::read_json;
+use crate::io::json::read_json;
 use crate::rl::ppo::PpoConfig;
 use crate::run::search::BaseSearch;
 use crate::sim::config::SimConfig;

@@ -153,7 +153,7 @@ pub fn read_sequences(dir: &Path) -> anyhow::Result<Vec<SequenceEntry>> {
     files.sort();
     files
         .iter()
-        .map(|p| crate::rl::checkpoint::read_json(p))
+        .map(|p| crate::io::json::read_json(p))
         .collect()
 }
 

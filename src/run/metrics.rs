@@ -59,18 +59,28 @@ impl IterationMetrics {
     pub fn append_csv(&self, path: &Path) -> anyhow::Result<()> {
         let v = serde_json::to_value(self)?;
         let obj = v.as_object().expect("struct");
-        let new = !path.exists() || std::fs::metadata(path)?.len() == 0;
+        let existing = match std::fs::read_to_string(path) {
+            Ok(text) => text.lines().next().map(str::to_string),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        };
+        // A run resumed by a newer binary keeps its file's columns: values of columns it lacks
+        // are left out, columns this version no longer writes are `nan`.
+        let columns: Vec<String> = match &existing {
+            Some(header) if !header.is_empty() => header.split(',').map(str::to_string).collect(),
+            _ => obj.keys().cloned().collect(),
+        };
         let mut f = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(path)
             .with_context(|| format!("opening {}", path.display()))?;
-        if new {
-            writeln!(f, "{}", obj.keys().cloned().collect::<Vec<_>>().join(","))?;
+        if existing.as_deref().is_none_or(str::is_empty) {
+            writeln!(f, "{}", columns.join(","))?;
         }
-        let row: Vec<String> = obj
-            .values()
-            .map(|x| match x.as_f64() {
+        let row: Vec<String> = columns
+            .iter()
+            .map(|c| match obj.get(c).and_then(|x| x.as_f64()) {
                 Some(f) => format!("{f}"),
                 None => "nan".into(),
             })
@@ -93,4 +103,29 @@ pub fn truncate_csv(path: &Path, iterations: usize) -> anyhow::Result<()> {
         kept.join("\n") + if kept.is_empty() { "" } else { "\n" },
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_row_follows_the_columns_of_the_file_it_is_appended_to() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        let m = IterationMetrics {
+            iteration: 3,
+            env_steps: 42,
+            ..Default::default()
+        };
+        m.append_csv(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        assert!(header.contains(&"hold") && header.contains(&"env_steps"));
+        // A file written by an older version: no `hold`, and a column this one lacks.
+        std::fs::write(&path, "iteration,gone,env_steps\n1,7,10\n").unwrap();
+        m.append_csv(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, "iteration,gone,env_steps\n1,7,10\n3,nan,42\n");
+    }
 }

@@ -5,7 +5,8 @@
 
 use crate::data::labels::GraspLabel;
 use crate::env::vec_env::VecEnv;
-use crate::rl::checkpoint::{read_json, PolicySnapshot};
+use crate::io::json::read_json;
+use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::sim::hand_model::HandModel;
 use serde::{Deserialize, Serialize};
@@ -150,7 +151,7 @@ pub fn eval_env(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rl::checkpoint::write_json_atomic;
+    use crate::io::json::write_json_atomic;
 
     /// A policy directory at `dir` (default config) whose `policy.json` is `policy`.
     fn policy_dir_with(dir: &Path, policy: &serde_json::Value) {

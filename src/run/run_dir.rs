@@ -5,7 +5,8 @@
 
 use crate::data::data_dir::resolve_label_file;
 use crate::io::json::file_fingerprint;
-use crate::rl::checkpoint::{read_json, write_json_atomic, Checkpoint};
+use crate::io::json::{read_json, write_json_atomic};
+use crate::rl::checkpoint::Checkpoint;
 use crate::rng::Xorshift;
 use crate::run::config::TrainConfig;
 use crate::run::labels::DEMO_LABELS;
@@ -108,13 +109,137 @@ pub fn default_run_dir() -> PathBuf {
     PathBuf::from(format!("runs/grasp-{secs}"))
 }
 
-/// Creates the directory of a new run and writes its `config.json` and `run.json`.
-pub fn create_run_dir(dir: &Path, cfg: &TrainConfig, inputs: &RunInputs) -> anyhow::Result<()> {
+/// The lock file of a run directory (held, never read).
+pub const LOCK_FILE: &str = ".lock";
+
+/// What a run directory holds: the files and folders a run writes ([`ExistingRun::Overwrite`]
+/// removes these and nothing else).
+const RUN_FILES: [&str; 7] = [
+    "config.json",
+    "run.json",
+    "metrics.csv",
+    "policy.json",
+    crate::run::policy::MOTION_POLICY_FILE,
+    "checkpoints",
+    "events",
+];
+
+/// The exclusive right to write a run directory: an advisory lock on its [`LOCK_FILE`], held
+/// while this value lives and released by the system when the process ends however it ends
+/// (so a killed job leaves nothing stale for its requeue).
+#[derive(Debug)]
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
+impl RunLock {
+    /// Locks `dir` (created if missing); refuses when another process holds it.
+    pub fn acquire(dir: &Path) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = dir.join(LOCK_FILE);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => Ok(Self { _file: file }),
+            Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
+                "{}: another dgrasp process is writing this run directory (it holds {}); wait \
+                 for it to end or give another --out",
+                dir.display(),
+                path.display()
+            ),
+            Err(std::fs::TryLockError::Error(e)) => {
+                Err(e).with_context(|| format!("locking {}", path.display()))
+            }
+        }
+    }
+}
+
+/// What [`create_run_dir`] does with a directory that already holds files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExistingRun {
+    /// Refuse it, naming what it holds (a new run never mixes with an old one).
+    Refuse,
+    /// Remove the files a run writes there ([`RUN_FILES`]) and start afresh (`--overwrite`).
+    Overwrite,
+}
+
+/// The entries of `dir` other than its lock file (none when it does not exist).
+fn entries(dir: &Path) -> anyhow::Result<Vec<String>> {
+    let read = match std::fs::read_dir(dir) {
+        Ok(r) => r,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", dir.display())),
+    };
+    let mut names = Vec::new();
+    for e in read {
+        let name = e?.file_name().to_string_lossy().into_owned();
+        if name != LOCK_FILE {
+            names.push(name);
+        }
+    }
+    names.sort();
+    Ok(names)
+}
+
+/// Creates the directory of a new run, locked for this process, and writes its `config.json`
+/// and `run.json`. A directory that already holds anything is refused or, with
+/// [`ExistingRun::Overwrite`], cleared of a run's files first (other files make it refuse
+/// either way).
+pub fn create_run_dir(
+    dir: &Path,
+    cfg: &TrainConfig,
+    inputs: &RunInputs,
+    existing: ExistingRun,
+) -> anyhow::Result<RunLock> {
+    let lock = RunLock::acquire(dir)?;
+    let found = entries(dir)?;
+    if !found.is_empty() {
+        let foreign: Vec<&String> = found
+            .iter()
+            .filter(|n| !RUN_FILES.contains(&n.as_str()))
+            .collect();
+        anyhow::ensure!(
+            existing == ExistingRun::Overwrite && foreign.is_empty(),
+            "{}: already holds {}; continue that run with --resume, start afresh over it with \
+             --overwrite{}, or give another --out",
+            dir.display(),
+            found.join(", "),
+            if foreign.is_empty() {
+                String::new()
+            } else {
+                " (only a run's own files can be overwritten)".to_string()
+            }
+        );
+        for name in &found {
+            let path = dir.join(name);
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.with_context(|| format!("removing {}", path.display()))?;
+        }
+    }
     std::fs::create_dir_all(dir.join("checkpoints"))
         .with_context(|| format!("creating {}", dir.display()))?;
     write_json_atomic(&dir.join("config.json"), cfg)?;
     write_json_atomic(&dir.join("run.json"), inputs)?;
-    Ok(())
+    Ok(lock)
+}
+
+/// Whether `dir` holds only what a fresh run writes before its first checkpoint (its config,
+/// inputs and an empty checkpoints folder), or nothing.
+pub fn holds_only_a_run_start(dir: &Path) -> anyhow::Result<bool> {
+    let found = entries(dir)?;
+    let empty_checkpoints = entries(&dir.join("checkpoints"))?.is_empty();
+    Ok(found
+        .iter()
+        .all(|n| ["config.json", "run.json", "checkpoints"].contains(&n.as_str()))
+        && empty_checkpoints)
 }
 
 /// The config and inputs of an existing run (for `--resume`), its label file located on this
@@ -243,7 +368,7 @@ pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<Picked> 
         "{}: already holds a policy.json; pick into a new directory",
         out.display()
     );
-    create_run_dir(out, &cfg, &inputs)?;
+    let _lock = create_run_dir(out, &cfg, &inputs, ExistingRun::Refuse)?;
     write_json_atomic(&out.join("checkpoints/latest.json"), &ck)?;
     let metrics = run.join("metrics.csv");
     if metrics.exists() {
@@ -283,7 +408,13 @@ mod tests {
     /// iterations and a `metrics.csv` of `rows` iterations; returns the checkpoint.
     fn write_run(dir: &Path, iteration: usize, rows: usize) -> Checkpoint<Vec<Xorshift>> {
         let cfg = TrainConfig::default();
-        create_run_dir(dir, &cfg, &RunInputs::new(None, Some(2), None, None)).unwrap();
+        create_run_dir(
+            dir,
+            &cfg,
+            &RunInputs::new(None, Some(2), None, None),
+            ExistingRun::Refuse,
+        )
+        .unwrap();
         let mut rng = crate::rng::Rng::new(7);
         let ck = Checkpoint {
             iteration,

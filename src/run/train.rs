@@ -14,7 +14,8 @@ use crate::env::vec_env::{replace_wrist_actions, VecEnv, VecStep};
 use crate::env::ACTION_DIM;
 use crate::eval::grasp_test::{GraspTestTotals, StabilityProtocol};
 use crate::eval::runner::{grasp_stability, Controller};
-use crate::rl::checkpoint::{write_json_atomic, Checkpoint, PolicySnapshot};
+use crate::io::json::write_json_atomic;
+use crate::rl::checkpoint::{Checkpoint, PolicySnapshot};
 use crate::rl::imitation::imitation_update;
 use crate::rl::normalizer::ObsNormalizer;
 use crate::rl::policy::evaluate;
@@ -24,7 +25,7 @@ use crate::run::config::{mesh_collision, TrainConfig};
 use crate::run::labels::load_labels;
 use crate::run::metrics::{truncate_csv, IterationMetrics};
 use crate::run::policy::{load_policy, MOTION_POLICY_FILE};
-use crate::run::run_dir::{newest_checkpoint, RunInputs};
+use crate::run::run_dir::{newest_checkpoint, RunInputs, RunLock};
 use crate::run::search::fit_base_controller;
 use crate::run::tensorboard::EventWriter;
 use crate::sim::hand_model::HandModel;
@@ -59,6 +60,8 @@ enum Role {
 
 /// A training run in progress.
 pub struct Trainer {
+    /// This process's right to write the run directory, held for the run's life.
+    _lock: RunLock,
     cfg: TrainConfig,
     dir: PathBuf,
     venv: VecEnv,
@@ -82,10 +85,11 @@ struct Collected {
 
 impl Trainer {
     /// Opens the run in `dir` (created by [`crate::run::run_dir::create_run_dir`] for a fresh
-    /// run) with `cfg` and `inputs`, its environments on `threads` threads. A fresh run writes
-    /// its start as checkpoint `iter_00000.json`.
+    /// run), which `lock` holds for this process, with `cfg` and `inputs`, its environments on
+    /// `threads` threads. A fresh run writes its start as checkpoint `iter_00000.json`.
     pub fn open(
         dir: &Path,
+        lock: RunLock,
         cfg: TrainConfig,
         inputs: &RunInputs,
         threads: usize,
@@ -146,6 +150,7 @@ impl Trainer {
         };
         truncate_csv(&dir.join("metrics.csv"), learner.iteration)?;
         let trainer = Self {
+            _lock: lock,
             protocol: cfg.stability_protocol()?,
             events: EventWriter::open(&dir.join("events"), learner.iteration)?,
             cfg,

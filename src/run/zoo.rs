@@ -4,11 +4,14 @@
 //! every run from its newest checkpoint.
 
 use crate::data::labels::GraspLabel;
-use crate::rl::checkpoint::{read_json, PolicySnapshot};
+use crate::io::json::read_json;
+use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::TrainConfig;
 use crate::run::labels::load_labels;
 use crate::run::policy::load_policy;
-use crate::run::run_dir::{create_run_dir, RunInputs};
+use crate::run::run_dir::{
+    create_run_dir, holds_only_a_run_start, ExistingRun, RunInputs, RunLock,
+};
 use crate::run::train::Start;
 use crate::shard::Shard;
 use std::collections::BTreeMap;
@@ -38,18 +41,19 @@ pub fn object_runs(
         objects.entry(l.object.id).or_insert(l.object.name);
     }
     let objects: Vec<(u32, String)> = objects.into_iter().collect();
-    Ok(shard
+    shard
         .select(objects.len())
         .into_iter()
         .map(|k| {
             let (object, name) = objects[k].clone();
-            ObjectRun {
+            crate::io::path::path_component(&name, "object name")?;
+            Ok(ObjectRun {
                 object,
                 dir: root.join(format!("{object}_{name}")),
                 name,
-            }
+            })
         })
-        .collect())
+        .collect()
 }
 
 /// The directory of a zoo that holds its shared policy: one trained on the labels of several
@@ -224,8 +228,9 @@ pub fn start_or_resume(
     cfg: &TrainConfig,
     inputs: &RunInputs,
     from: Option<PathBuf>,
-) -> anyhow::Result<(TrainConfig, Start)> {
+) -> anyhow::Result<(RunLock, TrainConfig, Start)> {
     if has_checkpoint(dir) {
+        let lock = RunLock::acquire(dir)?;
         let mut old = TrainConfig::read(&dir.join("config.json"))?;
         let old_inputs: RunInputs = read_json(&dir.join("run.json"))?;
         anyhow::ensure!(
@@ -247,10 +252,16 @@ pub fn start_or_resume(
                 dir.display()
             );
         }
-        return Ok((old, Start::Resume));
+        return Ok((lock, old, Start::Resume));
     }
-    create_run_dir(dir, cfg, inputs)?;
-    Ok((cfg.clone(), Start::Fresh { from }))
+    // A run killed before its first checkpoint is started again; anything else is refused.
+    let existing = if holds_only_a_run_start(dir)? {
+        ExistingRun::Overwrite
+    } else {
+        ExistingRun::Refuse
+    };
+    let lock = create_run_dir(dir, cfg, inputs, existing)?;
+    Ok((lock, cfg.clone(), Start::Fresh { from }))
 }
 
 /// Whether the run directory holds a checkpoint file.
@@ -334,12 +345,17 @@ mod tests {
         let dir = tmp.path().join("101_demo_box");
         let cfg = TrainConfig::default();
         let inputs = RunInputs::new(None, Some(101), None, None);
-        let (_, start) = start_or_resume(&dir, &cfg, &inputs, None).unwrap();
+        let (lock, _, start) = start_or_resume(&dir, &cfg, &inputs, None).unwrap();
         assert!(matches!(start, Start::Fresh { .. }));
+        // While this run is held, no other may start in its directory.
+        let e = start_or_resume(&dir, &cfg, &inputs, None).unwrap_err();
+        assert!(e.to_string().contains("another dgrasp process"), "{e}");
+        drop(lock);
         std::fs::write(dir.join("checkpoints/latest.json"), "{}").unwrap();
         let mut longer = cfg.clone();
         longer.iterations += 10;
-        let (resumed, start) = start_or_resume(&dir, &longer, &inputs, None).unwrap();
+        let (lock, resumed, start) = start_or_resume(&dir, &longer, &inputs, None).unwrap();
+        drop(lock);
         assert!(matches!(start, Start::Resume));
         assert_eq!(resumed.iterations, longer.iterations);
         let mut other = cfg.clone();
