@@ -34,6 +34,9 @@ fn physics_and_counts_out_of_range_are_refused_before_anything_runs() {
     refused(&eval("sim.friction=-0.5"), &["sim.friction"]);
     refused(&eval("sim.gains.kp_translation=-1"), &["kp_translation"]);
     refused(&eval("sim.dtt=0.002"), &["dtt"]);
+    // Without gravity the stability test passes every grasp.
+    refused(&eval("sim.gravity=0"), &["sim.gravity"]);
+    refused(&eval("sim.gravity=0.5"), &["sim.gravity"]);
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("r");
     let o = out.to_str().unwrap();
@@ -344,4 +347,35 @@ fn the_torch_bench_script_is_an_exclusive_temp_file() {
     let name = script.file_name().unwrap().to_string_lossy().into_owned();
     assert!(name.starts_with("dgrasp_ppo_update_torch_") && name.ends_with(".py"));
     assert!(!script.exists(), "the script is removed after the run");
+}
+
+/// A label file that `labels check` refuses is refused by `eval` too, naming the field: a
+/// collision kind that is not a whole number (never rounded to one), a contact flag that is
+/// neither 0 nor 1, a mass no hand lifts or no gravity pulls.
+#[test]
+fn label_values_labels_check_refuses_are_refused_by_eval_too() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cases: [(&str, usize, f64, &str); 5] = [
+        ("obj_type_stacked", 2, f64::NAN, "obj_type"),
+        ("obj_type_stacked", 2, 1.9, "obj_type"),
+        ("final_contacts", 5, 0.7, "final_contacts"),
+        ("obj_w_stacked", 4, 1e-300, "mass"),
+        ("obj_w_stacked", 4, 5e3, "mass"),
+    ];
+    for (k, (field, at, value, needle)) in cases.into_iter().enumerate() {
+        let mut f =
+            dgrasp::io::ArrayFile::read(Path::new("assets/labels/demo_labels.npz")).unwrap();
+        f.arrays.get_mut(field).unwrap().data[at] = value;
+        let bad = tmp.path().join(format!("bad_{k}.npz"));
+        // Every array as f8, so that a kind of 1.9 stays 1.9 in the file.
+        f.write_npz(&bad, &[]).unwrap();
+        let b = bad.to_str().unwrap();
+        refused(&["eval", "--policy", "gt-pd", "--labels", b], &[needle]);
+        let check = dgrasp(["labels", "check", b]);
+        assert_ne!(
+            check.status.code(),
+            Some(0),
+            "labels check passed {field} = {value}"
+        );
+    }
 }

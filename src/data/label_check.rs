@@ -3,7 +3,7 @@
 
 use crate::data::labels::{LabelSet, LabelSource, NUM_CONTACT_LINKS, NUM_KEYPOINTS};
 use crate::data::mesh::TriMesh;
-use crate::data::objects::{Catalogue, CollisionKind};
+use crate::data::objects::{Catalogue, CollisionKind, MAX_OBJECT_MASS_KG, MIN_OBJECT_MASS_KG};
 use crate::io::ArrayFile;
 use crate::sim::hand_model::HandModel;
 use crate::sim::hand_model::MANO_COORDS;
@@ -285,12 +285,12 @@ fn check_rows(
             ));
         }
         let mass = get(mass_f).row(row)[0];
-        if mass.is_nan() || mass <= 0.0 {
+        if !(MIN_OBJECT_MASS_KG..=MAX_OBJECT_MASS_KG).contains(&mass) {
             report.findings.push(error(
                 &file,
                 Some(row),
                 mass_f,
-                format!("mass {mass} kg: expected > 0"),
+                format!("mass {mass} kg: expected {MIN_OBJECT_MASS_KG} to {MAX_OBJECT_MASS_KG} kg"),
             ));
         }
         if let Some(c) = get("final_contacts")

@@ -1,7 +1,9 @@
 //! Grasp labels: one type for every subcommand, loaded from the reference release's npz files or
 //! its original joblib pickles (format and schema chosen by content).
 
-use crate::data::objects::{Catalogue, CollisionKind, ObjectInfo};
+use crate::data::objects::{
+    Catalogue, CollisionKind, ObjectInfo, MAX_OBJECT_MASS_KG, MIN_OBJECT_MASS_KG,
+};
 use crate::io::{ArrayError, ArrayFile};
 use crate::sim::hand_model::MANO_COORDS;
 use crate::sim::pose::Pose;
@@ -81,7 +83,7 @@ pub struct GraspLabel {
 
 impl GraspLabel {
     /// Whether the simulator can take this label: finite coordinates and poses, a quaternion
-    /// that normalises, a positive finite mass (≤ 1,000 kg) and non-negative finite primitive
+    /// that normalises, a mass of 1 g to 100 kg and non-negative finite primitive
     /// sizes. The error names the field and says what was expected.
     pub fn check_simulable(&self) -> Result<(), (&'static str, String)> {
         let finite = |field: &'static str, v: &[f64]| match v.iter().position(|x| !x.is_finite()) {
@@ -108,8 +110,11 @@ impl GraspLabel {
             }
         }
         let m = self.object.mass;
-        if !(m > 0.0 && m <= 1000.0) {
-            return Err(("object mass", format!("{m} kg: expected > 0 and ≤ 1000")));
+        if !(MIN_OBJECT_MASS_KG..=MAX_OBJECT_MASS_KG).contains(&m) {
+            return Err((
+                "object mass",
+                format!("{m} kg: expected {MIN_OBJECT_MASS_KG} to {MAX_OBJECT_MASS_KG} kg"),
+            ));
         }
         if let Some(d) = self
             .object
@@ -130,6 +135,22 @@ pub struct LabelSet {
     pub file: String,
     /// Labels in file order.
     pub labels: Vec<GraspLabel>,
+}
+
+/// A row of `final_contacts` as flags: each value must be 0 or 1 (0.7 is no contact flag).
+fn contact_flags(row: &[f64], file: &str, i: usize) -> Result<Vec<bool>, ArrayError> {
+    row.iter()
+        .enumerate()
+        .map(|(c, &v)| match v {
+            0.0 => Ok(false),
+            1.0 => Ok(true),
+            _ => Err(field_err(
+                file,
+                &format!("final_contacts[{i}][{c}]"),
+                format!("{v}: expected 0 or 1"),
+            )),
+        })
+        .collect()
 }
 
 fn field_err(file: &str, field: &str, message: String) -> ArrayError {
@@ -199,7 +220,7 @@ impl LabelSet {
                 keypoints_object: to_object_frame(&keypoints_world, &object_grasp_pose),
                 keypoints_world,
                 object_grasp_pose,
-                target_contacts: contacts.row(i).iter().map(|&c| c > 0.5).collect(),
+                target_contacts: contact_flags(contacts.row(i), &arrays.file, i)?,
                 initial_qpos: reset.row(i).to_vec(),
                 object_initial_pose: pose_row(obj_reset, i),
                 object: label_object(
@@ -273,7 +294,7 @@ impl LabelSet {
                 grasp_qpos,
                 object_initial_pose: object_grasp_pose,
                 object_grasp_pose,
-                target_contacts: contacts.row(i).iter().map(|&c| c > 0.5).collect(),
+                target_contacts: contact_flags(contacts.row(i), &arrays.file, i)?,
                 initial_qpos,
                 object,
                 source: LabelSource::Synthesised,
@@ -314,13 +335,17 @@ fn label_object(
                 format!("unknown object id {id}: expected a catalogue id (1..=21 DexYCB, 101..=103 demo)"),
             )
         })?;
-    let collision = CollisionKind::from_code(kind as i64).ok_or_else(|| {
-        field_err(
-            file,
-            &format!("obj_type[{row}]"),
-            format!("unknown collision kind {kind}: expected 0..=3"),
-        )
-    })?;
+    // A kind that is not a whole number (NaN, 1.9) names no kind: never rounded to one.
+    let collision = (kind.fract() == 0.0)
+        .then(|| CollisionKind::from_code(kind as i64))
+        .flatten()
+        .ok_or_else(|| {
+            field_err(
+                file,
+                &format!("obj_type[{row}]"),
+                format!("unknown collision kind {kind}: expected 0, 1, 2 or 3"),
+            )
+        })?;
     Ok(LabelObject {
         id: info.id,
         name: info.name.clone(),

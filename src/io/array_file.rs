@@ -262,6 +262,31 @@ fn stack_onto(
 /// machine's memory.
 pub const MAX_DECOMPRESSED_BYTES: u64 = 512 << 20;
 
+/// `data` laid out in Fortran order (first index fastest) for `shape`, rearranged into C order
+/// (last index fastest), the order [`Array`] holds.
+fn fortran_to_c_order(data: &[f64], shape: &[usize]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(data.len());
+    let mut index = vec![0usize; shape.len()];
+    for _ in 0..data.len() {
+        let mut offset = 0;
+        let mut stride = 1;
+        for (i, d) in index.iter().zip(shape) {
+            offset += i * stride;
+            stride *= d;
+        }
+        out.push(data[offset]);
+        // The next C-order index: the last dimension counts fastest.
+        for k in (0..shape.len()).rev() {
+            index[k] += 1;
+            if index[k] < shape[k] {
+                break;
+            }
+            index[k] = 0;
+        }
+    }
+    out
+}
+
 fn parse_npy(buf: &[u8]) -> Result<Array, String> {
     use npyz::{DType, TypeChar};
     let npy = npyz::NpyFile::new(buf).map_err(|e| format!("invalid npy header: {e}"))?;
@@ -274,6 +299,7 @@ fn parse_npy(buf: &[u8]) -> Result<Array, String> {
         .iter()
         .try_fold(1usize, |acc, &d| acc.checked_mul(d))
         .ok_or_else(|| format!("shape {shape:?}: the element count overflows"))?;
+    let fortran = npy.order() == npyz::Order::Fortran;
     let DType::Plain(ts) = npy.dtype() else {
         return Err(format!(
             "unsupported dtype {:?}: expected a plain numeric dtype",
@@ -327,6 +353,11 @@ fn parse_npy(buf: &[u8]) -> Result<Array, String> {
             data.len()
         ));
     }
+    let data = if fortran {
+        fortran_to_c_order(&data, &shape)
+    } else {
+        data
+    };
     Ok(Array { shape, data })
 }
 
@@ -411,6 +442,37 @@ mod tests {
         f.write_npz(&p, &["ids"]).unwrap();
         let back = ArrayFile::read(&p).unwrap();
         assert_eq!(back.arrays, f.arrays);
+    }
+
+    #[test]
+    fn fortran_order_arrays_are_read_in_their_own_order() {
+        // A 2 × 3 × 2 array: C order holds 0..12; its Fortran-order bytes hold element
+        // (i, j, k) at i + 2j + 6k.
+        let shape = [2usize, 3, 2];
+        let c: Vec<f64> = (0..12).map(f64::from).collect();
+        let mut f = vec![0.0; 12];
+        for i in 0..2 {
+            for j in 0..3 {
+                for k in 0..2 {
+                    f[i + 2 * j + 6 * k] = c[i * 6 + j * 2 + k];
+                }
+            }
+        }
+        let mut header =
+            "{'descr': '<f8', 'fortran_order': True, 'shape': (2, 3, 2), }".to_string();
+        while !(10 + header.len() + 1).is_multiple_of(64) {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        npy.extend((header.len() as u16).to_le_bytes());
+        npy.extend(header.as_bytes());
+        for v in &f {
+            npy.extend(v.to_le_bytes());
+        }
+        let a = parse_npy(&npy).unwrap();
+        assert_eq!(a.shape, shape.to_vec());
+        assert_eq!(a.data, c);
     }
 
     #[test]

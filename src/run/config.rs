@@ -14,6 +14,9 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// The least gravity (m/s²) a stability test or a grasp training runs under.
+pub const MIN_TEST_GRAVITY: f64 = 1.0;
+
 /// Everything a run is configured by (written resolved into the run dir).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -182,8 +185,16 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// The stability test's schedule for this config's episode and physics step.
+    /// The stability test's schedule for this config's episode and physics step. The test holds
+    /// the object against gravity: below [`MIN_TEST_GRAVITY`] it would pass any grasp, so such
+    /// a config is refused.
     pub fn stability_protocol(&self) -> anyhow::Result<StabilityProtocol> {
+        anyhow::ensure!(
+            self.sim.gravity >= MIN_TEST_GRAVITY,
+            "sim.gravity: the stability test holds the object against gravity; {} m/s² makes \
+             every grasp pass (expected at least {MIN_TEST_GRAVITY} m/s², Earth's is 9.81)",
+            self.sim.gravity
+        );
         StabilityProtocol::new(
             self.task.grasp_steps,
             self.task.trail_steps,

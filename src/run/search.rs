@@ -70,7 +70,7 @@ pub struct LabelSearch {
     pub label: usize,
     /// Some controller held the object through the test.
     pub held: bool,
-    /// The best score: 2 when held, else the held share of the test window.
+    /// The best score ([`search_score`]): 2 when held.
     pub score: f64,
     /// The best controller found.
     pub controller: BaseController,
@@ -141,12 +141,19 @@ pub struct SearchReport {
 }
 
 /// The stability-test score a search maximises: 2 for a label held, else the share of the
-/// scored window it was held for.
+/// scored window it was held for plus a quarter of the label's target contacts made at the
+/// end of the grasp phase (at most 1.25, so a hold always ranks first; the contacts give the
+/// search a slope where every candidate drops the object at once).
 pub fn search_score(result: &GraspTestResult, protocol: &StabilityProtocol) -> f64 {
     if result.success {
         2.0
     } else {
-        result.held_steps as f64 / protocol.window.max(1) as f64
+        let contacts = if result.contact_ratio.is_finite() {
+            result.contact_ratio
+        } else {
+            0.0
+        };
+        result.held_steps as f64 / protocol.window.max(1) as f64 + 0.25 * contacts
     }
 }
 
@@ -605,4 +612,37 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         object_seconds,
         nearest_label_test,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(success: bool, held_steps: usize, contact_ratio: f64) -> GraspTestResult {
+        GraspTestResult {
+            label: 0,
+            object: 1,
+            success,
+            sim_dist_mm: 0.0,
+            contact_ratio,
+            held_steps,
+            interpenetration_cm3: f64::NAN,
+            intersection_volume_cm3: f64::NAN,
+            label_interpenetration_cm3: f64::NAN,
+            label_intersection_volume_cm3: f64::NAN,
+        }
+    }
+
+    #[test]
+    fn a_hold_outranks_every_drop_and_contacts_break_ties_between_drops() {
+        let protocol = StabilityProtocol::new(60, 135, 0.00222, 13).unwrap();
+        let held = search_score(&result(true, 133, 0.0), &protocol);
+        let best_drop = search_score(&result(false, protocol.window, 1.0), &protocol);
+        assert!(held > best_drop, "{held} vs {best_drop}");
+        let early = search_score(&result(false, 2, 0.2), &protocol);
+        let early_more_contacts = search_score(&result(false, 2, 0.8), &protocol);
+        assert!(early_more_contacts > early);
+        let nan_contacts = search_score(&result(false, 2, f64::NAN), &protocol);
+        assert!(nan_contacts.is_finite());
+    }
 }
