@@ -79,7 +79,9 @@ impl Shard {
     pub fn select(&self, n: usize) -> Vec<usize> {
         match self.order {
             ShardOrder::Contiguous => {
-                (self.index * n / self.count..(self.index + 1) * n / self.count).collect()
+                // In u128: index · n cannot overflow whatever the count (up to 2⁶⁴ shards).
+                let at = |i: usize| (i as u128 * n as u128 / self.count as u128) as usize;
+                (at(self.index)..at(self.index + 1)).collect()
             }
             ShardOrder::Strided => (self.index..n).step_by(self.count).collect(),
         }
@@ -162,6 +164,20 @@ mod tests {
         assert_eq!(s(3, ShardOrder::Contiguous).select(10), vec![7, 8, 9]);
         assert_eq!(s(1, ShardOrder::Strided).select(10), vec![1, 5, 9]);
         assert_eq!(s(3, ShardOrder::Strided).select(10), vec![3, 7]);
+    }
+
+    #[test]
+    fn huge_shard_counts_select_what_the_arithmetic_says() {
+        let count = usize::MAX;
+        let s = |index| Shard {
+            index,
+            count,
+            order: ShardOrder::Contiguous,
+        };
+        // Of 8 items over 2⁶⁴ − 1 shards, the last holds the last item and the first none.
+        assert_eq!(s(count - 1).select(8), vec![7]);
+        assert!(s(0).select(8).is_empty());
+        assert!(s(count / 2).select(8).len() <= 1);
     }
 
     #[test]

@@ -379,3 +379,45 @@ fn label_values_labels_check_refuses_are_refused_by_eval_too() {
         );
     }
 }
+
+/// Benchmark sizes that would divide by zero, panic in the thread pool or allocate past memory
+/// are refused, naming the flag; a shard of a huge count selects what its arithmetic says.
+#[test]
+fn bench_sizes_and_huge_shard_counts_are_bounded() {
+    refused(&["bench", "ppo", "--envs", "0"], &["--envs"]);
+    refused(&["bench", "ppo", "--steps", "0"], &["--steps"]);
+    refused(
+        &["bench", "ppo", "--envs", "100000", "--steps", "195"],
+        &["--envs × --steps"],
+    );
+    refused(&["bench", "sim", "--threads", "100000"], &["--threads"]);
+    refused(&["bench", "sim", "--threads", "0"], &["--threads"]);
+    refused(&["bench", "sim", "--steps", "0"], &["--steps"]);
+    refused(&["bench", "sim", "--rounds", "0"], &["--rounds"]);
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("last.json");
+    dgrasp_ok([
+        "eval",
+        "--policy",
+        "gt-pd",
+        "--object",
+        "101",
+        "--shard",
+        "18446744073709551614/18446744073709551615",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let labels: Vec<u64> = r["per_label"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["label"].as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        labels,
+        vec![7],
+        "the last of 2⁶⁴ − 1 shards holds the last label"
+    );
+}

@@ -16,13 +16,13 @@ pub enum BenchCommand {
     /// Simulator throughput: `free` (random targets, no contact) and `holding` (hand holding a box),
     /// single thread and with all cores.
     Sim {
-        /// Control steps per world.
+        /// Control steps per world (1 to 1,000,000).
         #[arg(long, default_value_t = 300)]
         steps: usize,
-        /// Threads for the parallel run (default: all cores).
+        /// Threads for the parallel run (1 to 1,024; default: all cores).
         #[arg(long)]
         threads: Option<usize>,
-        /// Repetitions of each measurement; the median is reported.
+        /// Repetitions of each measurement; the median is reported (1 to 1,000).
         #[arg(long, default_value_t = 3)]
         rounds: usize,
         /// Also write the results as JSON to this file.
@@ -43,13 +43,13 @@ pub enum BenchCommand {
     },
     /// One PPO update on the reference batch shape (default 200 envs × 195 steps, obs 279).
     Ppo {
-        /// Environments.
+        /// Environments (1 or more; environments × steps at most 1,000,000).
         #[arg(long, default_value_t = 200)]
         envs: usize,
-        /// Steps per environment.
+        /// Steps per environment (1 or more).
         #[arg(long, default_value_t = 195)]
         steps: usize,
-        /// Repetitions (median reported).
+        /// Repetitions, median reported (1 to 1,000).
         #[arg(long, default_value_t = 3)]
         rounds: usize,
         /// Also time the same update in PyTorch with this Python interpreter (it needs `torch`
@@ -171,8 +171,51 @@ fn sim_config_with(config: SimConfig, sets: &[String]) -> anyhow::Result<SimConf
     Ok(config)
 }
 
-/// Runs a bench subcommand.
+/// `value` of `flag` if it lies in `lo..=hi`, else an error naming the flag and the range.
+fn within(flag: &str, value: usize, lo: usize, hi: usize) -> anyhow::Result<usize> {
+    anyhow::ensure!(
+        (lo..=hi).contains(&value),
+        "{flag}: expected {lo} to {hi}, got {value}"
+    );
+    Ok(value)
+}
+
+/// The most transitions (environments × steps) `bench ppo` builds: about 1.1 GB of
+/// observations.
+const MAX_PPO_BENCH_TRANSITIONS: usize = 1_000_000;
+
+/// Runs a bench subcommand (its sizes checked first).
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
+    match &cmd {
+        BenchCommand::Ppo {
+            envs,
+            steps,
+            rounds,
+            ..
+        } => {
+            within("--envs", *envs, 1, MAX_PPO_BENCH_TRANSITIONS)?;
+            within("--steps", *steps, 1, MAX_PPO_BENCH_TRANSITIONS)?;
+            within("--rounds", *rounds, 1, 1000)?;
+            anyhow::ensure!(
+                envs.saturating_mul(*steps) <= MAX_PPO_BENCH_TRANSITIONS,
+                "--envs × --steps: {envs} × {steps} transitions would need {:.1} GB of \
+                 observations; expected at most {MAX_PPO_BENCH_TRANSITIONS}",
+                envs.saturating_mul(*steps) as f64 * 279.0 * 4.0 * 1e-9
+            );
+        }
+        BenchCommand::Sim {
+            steps,
+            threads,
+            rounds,
+            ..
+        } => {
+            within("--steps", *steps, 1, 1_000_000)?;
+            within("--rounds", *rounds, 1, 1000)?;
+            if let Some(t) = threads {
+                within("--threads", *t, 1, 1024)?;
+            }
+        }
+    }
     match cmd {
         BenchCommand::Ppo {
             envs,
