@@ -1,7 +1,6 @@
 //! `dgrasp bench …`: throughput measurements.
 
 use crate::env::ACTION_DIM;
-use crate::sim::articulation::ArticulationKind;
 use crate::sim::config::SimConfig;
 use crate::sim::hand_model::HandModel;
 use crate::testbed::throughput::{measure_median, BenchScenario};
@@ -9,6 +8,16 @@ use anyhow::Context;
 use clap::Subcommand;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// The articulation `bench sim` measures, as the command line names it (the simulator's
+/// [`crate::sim::articulation::ArticulationKind`] knows nothing of the command line).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SimModel {
+    /// The 52-link multibody with the reference's dt 2.22 ms × 13.
+    Reference,
+    /// The split articulation of the default settings.
+    Fast,
+}
 
 /// Benchmark subcommands.
 #[derive(Subcommand, Debug)]
@@ -30,8 +39,8 @@ pub enum BenchCommand {
         json: Option<PathBuf>,
         /// Articulation: `fast` (default settings) or `reference` (52-link multibody with the
         /// reference's dt 2.22 ms × 13).
-        #[arg(long, value_enum, default_value_t = ArticulationKind::Fast)]
-        sim_model: ArticulationKind,
+        #[arg(long, value_enum, default_value_t = SimModel::Fast)]
+        sim_model: SimModel,
         /// Override a simulator setting of the chosen articulation's defaults, e.g.
         /// `--set sim.substeps=7` (keys as in a config's `sim` section).
         #[arg(long = "set", value_name = "sim.KEY=VALUE")]
@@ -240,8 +249,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         } => {
             let model = HandModel::builtin_mano();
             let defaults = match sim_model {
-                ArticulationKind::Fast => SimConfig::fast(),
-                ArticulationKind::Reference => SimConfig::reference(),
+                SimModel::Fast => SimConfig::fast(),
+                SimModel::Reference => SimConfig::reference(),
             };
             let config = sim_config_with(defaults, &sets)?;
             let all = crate::cli::threads_or_all(threads);

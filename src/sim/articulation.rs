@@ -25,9 +25,7 @@ pub const GROUP_STATIC: Group = Group::GROUP_2;
 pub const GROUP_OBJECT: Group = Group::GROUP_3;
 
 /// Which rapier articulation represents the hand.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ArticulationKind {
     /// One multibody, one link per movable joint (52 for MANO): straightforward and slow.
