@@ -243,5 +243,9 @@ fn eval_and_train_refuse_a_label_that_labels_check_refuses() {
                 "{args:?} {field}: {err}"
             );
         }
+        assert!(
+            !run.exists(),
+            "{field}: a refused label file made a run directory"
+        );
     }
 }

@@ -5,6 +5,7 @@
 use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
 use crate::run::config::TrainConfig;
+use crate::run::labels::load_labels;
 use crate::run::metrics::IterationMetrics;
 use crate::run::run_dir::{
     create_run_dir, default_run_dir, read_run_dir, ExistingRun, RunInputs, RunLock,
@@ -134,6 +135,8 @@ fn prepare(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<Prepared> {
     let cfg = fresh_config(args, preset)?;
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let labels = args.source.label_file()?;
+    // Labels that do not load make no run directory.
+    load_labels(&labels, args.source.object, args.source.objects.as_deref())?;
     let inputs = RunInputs::new(
         Some(&labels),
         args.source.object,
