@@ -365,7 +365,8 @@ fn pose_row(a: &crate::io::Array, i: usize) -> Pose {
     Pose::from_row(a.row(i)).expect("a 7-column pose array")
 }
 
-fn to_object_frame(points: &[[f64; 3]], pose: &Pose) -> Vec<[f64; 3]> {
+/// World-frame `points` (m) in the frame of an object at `pose`: R_objᵀ (p − t_obj).
+pub fn to_object_frame(points: &[[f64; 3]], pose: &Pose) -> Vec<[f64; 3]> {
     let rot = pose.isometry().rotation;
     let t = nalgebra::Vector3::from(pose.position);
     points

@@ -2,10 +2,10 @@
 //! labels: the wrist moved, the fingers bent, and the keypoints recomputed by forward kinematics
 //! so that the label stays self-consistent.
 
-use crate::data::labels::GraspLabel;
+use crate::data::labels::{to_object_frame, GraspLabel};
 use crate::rng::Xorshift;
 use crate::sim::kinematics::Kinematics;
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 
 /// How far a perturbed label may move from its original.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -45,15 +45,7 @@ pub fn perturb_label(
             k[i] += a[i] - b[i];
         }
     }
-    let object = label.object_grasp_pose.isometry();
-    out.keypoints_object = out
-        .keypoints_world
-        .iter()
-        .map(|k| {
-            let l = object.inverse_transform_point(&Point3::new(k[0], k[1], k[2]));
-            [l.x, l.y, l.z]
-        })
-        .collect();
+    out.keypoints_object = to_object_frame(&out.keypoints_world, &label.object_grasp_pose);
     out
 }
 
@@ -62,6 +54,7 @@ mod tests {
     use super::*;
     use crate::data::labels::LabelSet;
     use crate::sim::hand_model::HandModel;
+    use nalgebra::Point3;
 
     #[test]
     fn perturbed_labels_stay_within_bounds_and_keep_fk_consistency() {

@@ -30,6 +30,12 @@ pub const TEST_MODE_TRANSLATION_GAIN: f64 = 500.0;
 /// Height (m) the object must stay above during the stability test (`Environment.hpp:728`).
 pub const FALL_HEIGHT: f64 = 0.1;
 
+/// The stability test's slip: the object touches the (lowered) table or lies below
+/// [`FALL_HEIGHT`] (`Environment.hpp:703-729`); `height` is its world z (m).
+pub fn slipped(height: f64, touches_table: bool) -> bool {
+    touches_table || height < FALL_HEIGHT
+}
+
 /// The phase of an episode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -415,8 +421,10 @@ impl GraspEnv {
     /// Whether the object has slipped as the stability test counts it: it touches the
     /// (lowered) table or lies below [`FALL_HEIGHT`].
     pub fn object_slipped(&self) -> bool {
-        self.world.contacts().object_touches_table
-            || self.state.object_pose.position[2] < FALL_HEIGHT
+        slipped(
+            self.state.object_pose.position[2],
+            self.world.contacts().object_touches_table,
+        )
     }
 
     /// The PD targets (51) that `action` sets now: with `task.base_residual`, the base

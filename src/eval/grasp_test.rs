@@ -129,7 +129,7 @@ impl SlipTracker {
             .sqrt();
         self.displacement.push(d);
         self.slipped
-            .push(touches_table || position[2] < FALL_HEIGHT);
+            .push(crate::env::grasp_env::slipped(position[2], touches_table));
         self.last_position = position;
     }
 

@@ -9,7 +9,7 @@
 //! Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ Δx with J the position Jacobian of those points (finite differences
 //! of forward kinematics), clipped to the joint limits.
 
-use crate::data::labels::GraspLabel;
+use crate::data::labels::{to_object_frame, GraspLabel};
 use crate::sim::hand_geometry::{HandGeometry, Witness};
 use crate::sim::kinematics::Kinematics;
 use nalgebra::{DMatrix, DVector, Isometry3, Point3};
@@ -132,14 +132,7 @@ pub fn correct_label(
         .iter()
         .map(|p| [p.x, p.y, p.z])
         .collect();
-    out.keypoints_object = out
-        .keypoints_world
-        .iter()
-        .map(|p| {
-            let l = object_pose.inverse_transform_point(&Point3::new(p[0], p[1], p[2]));
-            [l.x, l.y, l.z]
-        })
-        .collect();
+    out.keypoints_object = to_object_frame(&out.keypoints_world, &label.object_grasp_pose);
     out.grasp_qpos = q;
     (
         out,

@@ -166,7 +166,31 @@ struct Episodes<'a> {
     threads: usize,
 }
 
-impl Episodes<'_> {
+impl<'a> Episodes<'a> {
+    /// The episodes of `cfg` (its physics, task and stability-test schedule), meshes from
+    /// `data`, on `threads` threads.
+    fn new(cfg: &'a TrainConfig, data: Option<&'a Path>, threads: usize) -> anyhow::Result<Self> {
+        Ok(Self {
+            cfg,
+            model: HandModel::builtin_mano(),
+            protocol: cfg.stability_protocol()?,
+            data,
+            threads,
+        })
+    }
+
+    /// The controllers of search vectors `candidates`, approaching as the task's expert does.
+    fn controllers<'v>(
+        &self,
+        candidates: impl IntoIterator<Item = &'v Vec<f64>>,
+    ) -> Vec<BaseController> {
+        let approach = self.cfg.task.expert_approach_fingers;
+        candidates
+            .into_iter()
+            .map(|v| BaseController::from_vector(&to_array(v), approach))
+            .collect()
+    }
+
     /// Control steps of one stability-test episode.
     fn steps(&self) -> u64 {
         (self.protocol.grasp_steps + self.protocol.test_steps) as u64
@@ -330,13 +354,7 @@ pub fn fit_base_controller(
     search: &BaseSearch,
     log: &mut dyn FnMut(&str),
 ) -> anyhow::Result<ObjectFit> {
-    let ctx = Episodes {
-        cfg,
-        model: HandModel::builtin_mano(),
-        protocol: cfg.stability_protocol()?,
-        data,
-        threads,
-    };
+    let ctx = Episodes::new(cfg, data, threads)?;
     fit_object(&ctx, labels, search, &mut Rng::new(cfg.seed), log)
 }
 
@@ -348,16 +366,13 @@ fn fit_object(
     log: &mut dyn FnMut(&str),
 ) -> anyhow::Result<ObjectFit> {
     let clock = Instant::now();
-    let approach = ctx.cfg.task.expert_approach_fingers;
     let mut cem = search_space(ctx.protocol.grasp_steps);
+    let start = ctx.controllers([&cem.mean])[0];
     let mut env_steps = 0u64;
     let mut best: Option<(f64, BaseController)> = None;
     for generation in 0..search.generations {
         let candidates = cem.sample(search.population, rng);
-        let controllers: Vec<BaseController> = candidates
-            .iter()
-            .map(|v| BaseController::from_vector(&to_array(v), approach))
-            .collect();
+        let controllers = ctx.controllers(&candidates);
         let labels: Vec<GraspLabel> = controllers
             .iter()
             .flat_map(|_| train.iter().cloned())
@@ -390,10 +405,6 @@ fn fit_object(
             clock.elapsed().as_secs_f64()
         ));
     }
-    let start = BaseController::from_vector(
-        &to_array(&search_space(ctx.protocol.grasp_steps).mean),
-        approach,
-    );
     let (score, controller) = best.unwrap_or((0.0, start));
     Ok(ObjectFit {
         controller,
@@ -443,16 +454,9 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         Some(p) => Some(load_label_selection(p, Some(req.object), None, objects)?),
         None => None,
     };
-    let ctx = Episodes {
-        cfg: &cfg,
-        model: HandModel::builtin_mano(),
-        protocol: cfg.stability_protocol()?,
-        data: req.data.as_deref(),
-        threads: req.threads,
-    };
-    let approach = cfg.task.expert_approach_fingers;
+    let ctx = Episodes::new(&cfg, req.data.as_deref(), req.threads)?;
     let space = search_space(ctx.protocol.grasp_steps);
-    let start = BaseController::from_vector(&to_array(&space.mean), approach);
+    let start = ctx.controllers([&space.mean])[0];
     let start_train = ctx.score_set(&train, &train_index, &vec![start; train.len()])?;
     let start_test = match &test {
         Some((idx, l)) => Some(ctx.score_set(l, idx, &vec![start; l.len()])?),
@@ -496,11 +500,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
             .iter()
             .map(|&k| searches[k].sample(p, &mut rng))
             .collect();
-        let controllers: Vec<BaseController> = candidates
-            .iter()
-            .flatten()
-            .map(|v| BaseController::from_vector(&to_array(v), approach))
-            .collect();
+        let controllers = ctx.controllers(candidates.iter().flatten());
         let batch: Vec<GraspLabel> = open
             .iter()
             .flat_map(|&k| std::iter::repeat_n(train[k].clone(), p))
@@ -576,13 +576,12 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
             let nearest: Vec<BaseController> = l
                 .iter()
                 .map(|t| {
-                    let k = (0..train.len())
-                        .min_by(|&a, &b| {
-                            keypoint_distance(t, &train[a])
-                                .total_cmp(&keypoint_distance(t, &train[b]))
-                        })
-                        .unwrap_or(0);
-                    per_label.get(k).map_or(start, |s| s.controller)
+                    let closest = train
+                        .iter()
+                        .map(|a| keypoint_distance(t, a))
+                        .zip(&per_label)
+                        .min_by(|a, b| a.0.total_cmp(&b.0));
+                    closest.map_or(start, |(_, s)| s.controller)
                 })
                 .collect();
             (object_test, Some(ctx.score_set(l, idx, &nearest)?))
