@@ -382,10 +382,14 @@ fn demo_venv(
 /// usual one, drawing exactly what it drew before the curriculum existed.
 #[test]
 fn curriculum_starts_put_the_hand_at_the_label_pose() {
-    use dgrasp::env::grasp_env::Episode;
+    use dgrasp::env::grasp_env::{Episode, Start};
     let build = || demo_venv(&Default::default(), 2, 3, 7).1;
     let (set, mut at_label) = demo_venv(&Default::default(), 2, 3, 7);
-    at_label.reset_training(1.0).unwrap();
+    at_label
+        .reset(Start::Curriculum { label_share: 1.0 }, |_| {
+            Episode::Training
+        })
+        .unwrap();
     for (i, e) in at_label.envs().iter().enumerate() {
         let l = &set.labels[i / 3];
         let wrist = e.initial_wrist().translation.vector;
@@ -407,8 +411,13 @@ fn curriculum_starts_put_the_hand_at_the_label_pose() {
     }
     // Share 0 is the plain noisy reset: the same initial wrists as `reset(Training, true)`.
     let (mut plain, mut off) = (build(), build());
-    plain.reset(Episode::Training, true).unwrap();
-    off.reset_training(0.0).unwrap();
+    plain
+        .reset(Start::Approach { noise: true }, |_| Episode::Training)
+        .unwrap();
+    off.reset(Start::Curriculum { label_share: 0.0 }, |_| {
+        Episode::Training
+    })
+    .unwrap();
     for (a, b) in plain.envs().iter().zip(off.envs()) {
         assert_eq!(a.initial_wrist(), b.initial_wrist());
         assert_ne!(
@@ -423,13 +432,14 @@ fn curriculum_starts_put_the_hand_at_the_label_pose() {
 /// fingers' flexion coordinates `expert_squeeze_rad` beyond it, and leaves the wrist alone.
 #[test]
 fn the_expert_targets_the_label_plus_its_squeeze() {
-    use dgrasp::env::grasp_env::Episode;
+    use dgrasp::env::grasp_env::{Episode, Start};
     let task = dgrasp::env::config::GraspTaskConfig {
         expert_squeeze_rad: 0.2,
         ..Default::default()
     };
     let (set, mut venv) = demo_venv(&task, 1, 1, 3);
-    venv.reset(Episode::Training, true).unwrap();
+    venv.reset(Start::Approach { noise: true }, |_| Episode::Training)
+        .unwrap();
     let a = venv.expert_actions();
     let std = task.action_std();
     let q = &venv.envs()[0].state().q;
@@ -452,7 +462,7 @@ fn the_expert_targets_the_label_plus_its_squeeze() {
 #[test]
 fn the_expert_keeps_its_approach_fingers_until_its_close_step() {
     use dgrasp::env::config::ExpertApproach;
-    use dgrasp::env::grasp_env::Episode;
+    use dgrasp::env::grasp_env::{Episode, Start};
     for approach in [ExpertApproach::Start, ExpertApproach::Flat] {
         let task = dgrasp::env::config::GraspTaskConfig {
             expert_close_step: 2,
@@ -460,7 +470,8 @@ fn the_expert_keeps_its_approach_fingers_until_its_close_step() {
             ..Default::default()
         };
         let (set, mut venv) = demo_venv(&task, 1, 1, 3);
-        venv.reset(Episode::Training, true).unwrap();
+        venv.reset(Start::Approach { noise: true }, |_| Episode::Training)
+            .unwrap();
         let std = task.action_std();
         let targets = |venv: &dgrasp::env::vec_env::VecEnv| {
             let a = venv.expert_actions();
@@ -497,7 +508,7 @@ fn the_expert_keeps_its_approach_fingers_until_its_close_step() {
 #[test]
 fn flat_initial_fingers_start_the_hand_open() {
     use dgrasp::env::config::{GraspTaskConfig, InitialFingers};
-    use dgrasp::env::grasp_env::Episode;
+    use dgrasp::env::grasp_env::{Episode, Start};
     let mut starts = Vec::new();
     for fingers in [InitialFingers::Label, InitialFingers::Flat] {
         let task = GraspTaskConfig {
@@ -506,7 +517,8 @@ fn flat_initial_fingers_start_the_hand_open() {
             ..Default::default()
         };
         let (set, mut venv) = demo_venv(&task, 1, 1, 3);
-        venv.reset(Episode::Training, false).unwrap();
+        venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
+            .unwrap();
         let q = venv.envs()[0].state().q.clone();
         let label = &set.labels[0];
         let want: Vec<f64> = match fingers {
@@ -537,7 +549,7 @@ fn flat_initial_fingers_start_the_hand_open() {
 /// steps (without it, it stays in the grasp phase).
 #[test]
 fn training_episodes_can_end_in_the_test_phase() {
-    use dgrasp::env::grasp_env::{Episode, Phase};
+    use dgrasp::env::grasp_env::{Episode, Phase, Start};
     for on in [false, true] {
         let task = dgrasp::env::config::GraspTaskConfig {
             test_phase_in_training: on,
@@ -545,7 +557,8 @@ fn training_episodes_can_end_in_the_test_phase() {
             ..Default::default()
         };
         let (_, mut venv) = demo_venv(&task, 1, 1, 3);
-        venv.reset(Episode::Training, true).unwrap();
+        venv.reset(Start::Approach { noise: true }, |_| Episode::Training)
+            .unwrap();
         let zeros = vec![0.0f32; 51];
         for _ in 0..3 {
             assert_eq!(venv.envs()[0].phase(), Phase::Grasp);
@@ -566,7 +579,7 @@ fn training_episodes_can_end_in_the_test_phase() {
 fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
     use dgrasp::env::base_controller::BaseController;
     use dgrasp::env::config::{BaseResidual, ExpertApproach, GraspTaskConfig};
-    use dgrasp::env::grasp_env::Episode;
+    use dgrasp::env::grasp_env::{Episode, Start};
     let base = BaseController {
         close_step: 2,
         squeeze_rad: [0.1, 0.2, 0.1, 0.0, 0.05],
@@ -586,8 +599,11 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
     };
     let (_, mut venv) = demo_venv(&task, 1, 1, 3);
     let (_, mut reference) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
-    venv.reset(Episode::Training, false).unwrap();
-    reference.reset(Episode::Training, false).unwrap();
+    venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
+    reference
+        .reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
     let zeros = vec![0.0f32; 51];
     for step in 0..4 {
         let (env, refe) = (&venv.envs()[0], &reference.envs()[0]);
@@ -630,7 +646,7 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
 #[test]
 fn the_hold_reward_counts_only_held_steps_of_the_test_phase() {
     use dgrasp::env::config::{GraspTaskConfig, RewardWeights};
-    use dgrasp::env::grasp_env::{Episode, Phase};
+    use dgrasp::env::grasp_env::{Episode, Phase, Start};
     let task = GraspTaskConfig {
         test_phase_in_training: true,
         grasp_steps: 3,
@@ -647,8 +663,11 @@ fn the_hold_reward_counts_only_held_steps_of_the_test_phase() {
         ..task.clone()
     };
     let (_, mut without) = demo_venv(&no_hold, 1, 1, 3);
-    venv.reset(Episode::Training, false).unwrap();
-    without.reset(Episode::Training, false).unwrap();
+    venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
+    without
+        .reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
     // The open hand far from its grasp: the object falls when the table is lowered.
     let zeros = vec![0.0f32; 51];
     let (mut held, mut dropped) = (0, 0);

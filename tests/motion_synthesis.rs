@@ -162,12 +162,17 @@ fn learned_motion_controllers_see_the_target_and_get_the_motion_reward() {
     );
     assert_eq!(psi.motion_observation_dim(), flat.observation_dim());
     // One grasp step, then the environments enter the motion phase themselves.
-    let episode = dgrasp::env::grasp_env::Episode::Motion {
-        grasp_steps: 1,
-        freeze_fingers: false,
+    use dgrasp::env::grasp_env::{Episode, Start};
+    let reset = |v: &mut dgrasp::env::vec_env::VecEnv, target| {
+        v.reset(Start::Approach { noise: false }, |_| Episode::Motion {
+            grasp_steps: 1,
+            motion_steps: 3,
+            freeze_fingers: false,
+            target,
+        })
+        .unwrap()
     };
-    flat.reset(episode, false).unwrap();
-    psi.reset(episode, false).unwrap();
+    reset(&mut flat, Isometry3::identity());
     let e = &flat.envs()[0];
     let object = e.object_pose();
     let target = Isometry3::from_parts(
@@ -175,7 +180,7 @@ fn learned_motion_controllers_see_the_target_and_get_the_motion_reward() {
         UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3) * object.rotation,
     );
     for v in [&mut flat, &mut psi] {
-        v.set_motion_targets(&[target]).unwrap();
+        reset(v, target);
     }
     let mut obs = Vec::new();
     flat.observe(&mut obs);

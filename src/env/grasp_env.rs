@@ -5,6 +5,7 @@
 //! the stability test, or the motion phase toward the object's target pose.
 
 use crate::data::labels::GraspLabel;
+use crate::data::motion_targets::MotionTarget;
 use crate::env::base_controller::BaseController;
 use crate::env::config::{
     BaseResidual, GraspTaskConfig, InitialFingers, MotionController, MOTION_REWARD_ORIENTATION,
@@ -49,27 +50,112 @@ pub enum Phase {
     Motion,
 }
 
-/// What an episode is for, chosen at reset. Each begins in the grasp phase; after its grasp
-/// steps the environment switches to the phase the kind names.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Where an episode starts. Every start puts the object at rest and the hand at zero velocity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    /// The label's initial (approach) state, the fingers as `task.initial_fingers` says; with
+    /// `noise`, the reference's reset noise, drawn from the environment's own generator (wrist
+    /// x, y uniform ±`reset_noise_xy`, z + `reset_offset_z`, every rotation coordinate uniform
+    /// ±`reset_noise_rotation`).
+    Approach {
+        /// Add the reference's reset noise.
+        noise: bool,
+    },
+    /// The label's grasp configuration (base at the label's wrist pose, wrist coordinates 0,
+    /// fingers at the label) with the object at its grasp pose, controlled by the actions from
+    /// there (a zero action holds the label pose).
+    LabelPose,
+    /// As [`Start::LabelPose`], with the PD targets fixed at that configuration (GT+PD): the
+    /// actions are ignored.
+    HeldLabelPose,
+    /// The start-state curriculum: [`Start::LabelPose`] with probability `label_share` (drawn
+    /// from the environment's generator only when above 0), else a noisy approach.
+    Curriculum {
+        /// Probability of starting at the label pose.
+        label_share: f64,
+    },
+}
+
+/// What an episode is for, chosen at reset: its phase schedule and length. Each begins in the
+/// grasp phase; after its grasp steps the environment switches to the phase the kind names.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Episode {
-    /// Training: `task.grasp_steps` of grasp, then, when `task.motion.steps > 0`, the motion
-    /// phase toward the target set by [`GraspEnv::set_motion_target`], the fingers frozen as
-    /// `task.motion.freeze_fingers` says; else, with `task.test_phase_in_training`, test mode.
+    /// Training, [`GraspTaskConfig::episode_steps`] long: `task.grasp_steps` of grasp, then,
+    /// when `task.motion.steps > 0`, the motion phase toward a target the environment draws
+    /// from its generator at reset (`task.motion`'s ranges around the label's object grasp
+    /// pose), the fingers frozen as `task.motion.freeze_fingers` says; else, with
+    /// `task.test_phase_in_training`, test mode.
     Training,
-    /// The stability test: `grasp_steps` of grasp (or of GT+PD settle), then test mode.
+    /// The stability test: `grasp_steps` of grasp (or of GT+PD settle), then `test_steps` in
+    /// test mode.
     StabilityTest {
         /// Control steps before test mode.
         grasp_steps: usize,
+        /// Control steps in test mode.
+        test_steps: usize,
     },
-    /// Motion evaluation: `grasp_steps` of grasp, then the motion phase toward the target set
-    /// by [`GraspEnv::set_motion_target`].
+    /// Motion evaluation: `grasp_steps` of grasp, then `motion_steps` of the motion phase
+    /// toward `target`.
     Motion {
         /// Control steps before the motion phase.
         grasp_steps: usize,
+        /// Control steps of the motion phase.
+        motion_steps: usize,
         /// Hold the fingers at their pose at the switch ("static grasp").
         freeze_fingers: bool,
+        /// The object's target pose (world), observed from the first step by the controllers
+        /// that observe it.
+        target: Isometry3<f64>,
     },
+}
+
+impl Episode {
+    /// Control steps of grasp phase.
+    fn grasp_steps(&self, task: &GraspTaskConfig) -> usize {
+        match *self {
+            Self::Training => task.grasp_steps,
+            Self::StabilityTest { grasp_steps, .. } | Self::Motion { grasp_steps, .. } => {
+                grasp_steps
+            }
+        }
+    }
+
+    /// The phase that follows the grasp phase (none for a training episode without a motion
+    /// or test phase).
+    fn after_grasp(&self, task: &GraspTaskConfig) -> Option<Phase> {
+        match self {
+            Self::Training if task.motion.steps > 0 => Some(Phase::Motion),
+            Self::Training if task.test_phase_in_training => Some(Phase::Test),
+            Self::Training => None,
+            Self::StabilityTest { .. } => Some(Phase::Test),
+            Self::Motion { .. } => Some(Phase::Motion),
+        }
+    }
+
+    /// Control steps of the whole episode.
+    pub fn steps(&self, task: &GraspTaskConfig) -> usize {
+        match *self {
+            Self::Training => task.episode_steps(),
+            Self::StabilityTest {
+                grasp_steps,
+                test_steps,
+            } => grasp_steps + test_steps,
+            Self::Motion {
+                grasp_steps,
+                motion_steps,
+                ..
+            } => grasp_steps + motion_steps,
+        }
+    }
+
+    /// The phase the step of index `k` (0-based) is taken in, by the schedule (an environment
+    /// restarted after a non-finite state starts its schedule again).
+    pub fn phase_at(&self, k: usize, task: &GraspTaskConfig) -> Phase {
+        match self.after_grasp(task) {
+            Some(next) if k >= self.grasp_steps(task) => next,
+            _ => Phase::Grasp,
+        }
+    }
 }
 
 /// What one step returns.
@@ -77,8 +163,11 @@ pub enum Episode {
 pub struct StepOutcome {
     /// The reward terms and total of this step.
     pub reward: RewardTerms,
-    /// The simulation became non-finite: the episode was reset (the caller counts it).
+    /// The simulation became non-finite: the episode was restarted from the label's approach
+    /// state without noise, same kind and motion target (the caller counts it).
     pub reset_after_nan: bool,
+    /// The phase the step was taken in.
+    pub phase: Phase,
     /// The motion reward `−2·MPE − 0.25·geodesic` toward the motion target after this step
     /// (0 outside the motion phase); with the Flat-RL controller it is also in `reward.total`.
     pub motion_reward: f64,
@@ -114,18 +203,23 @@ pub struct GraspEnv {
     frozen_fingers: Option<Vec<f64>>,
     /// The kind of the current episode.
     episode: Episode,
+    /// This environment's generator (reset noise, curriculum draws, training motion targets).
+    rng: Xorshift,
     /// The phase the last step was taken in (grasp before the first).
     last_step_phase: Phase,
 }
 
 impl GraspEnv {
-    /// Binds `world` to `label` with its object (`object` built by the caller from the label).
+    /// Binds `world` to `label` with its object (`object` built by the caller from the label);
+    /// `rng` is the environment's generator. The environment starts a noise-free training
+    /// episode at the label's approach state.
     pub fn new(
         mut world: HandWorld,
         label: GraspLabel,
         object: &ObjectSpec,
         config: GraspTaskConfig,
         limits: Vec<[f64; 2]>,
+        rng: Xorshift,
     ) -> Result<Self, SimError> {
         world.set_object(Some(object));
         let goal = GraspGoal::from_label(&label);
@@ -150,45 +244,70 @@ impl GraspEnv {
             motion_step: 0,
             frozen_fingers: None,
             episode: Episode::Training,
+            rng,
             last_step_phase: Phase::Grasp,
             label,
         };
-        env.reset(Episode::Training, None)?;
+        env.place_at_approach(false)?;
+        env.motion_target = env.label.object_grasp_pose.isometry();
+        env.switch_phase_when_due();
         Ok(env)
     }
 
-    /// Starts an episode of kind `episode` at the label's initial state; with `rng`, the
-    /// reference's noise is added (wrist x, y uniform ±`reset_noise_xy`, z + `reset_offset_z`,
-    /// every rotation coordinate uniform ±`reset_noise_rotation`).
-    pub fn reset(&mut self, episode: Episode, rng: Option<&mut Xorshift>) -> Result<(), SimError> {
+    /// Starts an episode of kind `episode` from `start`: the one reset. A training episode
+    /// with a motion phase draws its target here; a motion episode brings its own; any other
+    /// keeps the label's object grasp pose as its (unused) target.
+    pub fn reset(&mut self, start: Start, episode: Episode) -> Result<(), SimError> {
         self.episode = episode;
-        self.reset_to_start(rng)?;
+        match start {
+            Start::Approach { noise } => self.place_at_approach(noise)?,
+            Start::LabelPose => self.place_at_label(false)?,
+            Start::HeldLabelPose => self.place_at_label(true)?,
+            Start::Curriculum { label_share } => {
+                if label_share > 0.0 && self.rng.uniform() < label_share {
+                    self.place_at_label(false)?
+                } else {
+                    self.place_at_approach(true)?
+                }
+            }
+        }
+        self.motion_target = match episode {
+            Episode::Motion { target, .. } => target,
+            Episode::Training if self.config.motion.steps > 0 => self.draw_motion_target(),
+            _ => self.label.object_grasp_pose.isometry(),
+        };
         self.switch_phase_when_due();
         Ok(())
     }
 
-    /// Starts an episode of kind `episode` at the label's grasp configuration (base at the
-    /// label's wrist pose, wrist coordinates 0, fingers at the label) with the object at its
-    /// grasp pose, and holds that configuration by PD (the GT+PD baseline).
-    pub fn reset_at_label(&mut self, episode: Episode) -> Result<(), SimError> {
-        self.start_at_label(episode, true)
+    /// A motion target drawn from the environment's generator in the ranges of `task.motion`
+    /// around the label's object grasp pose (world).
+    fn draw_motion_target(&mut self) -> Isometry3<f64> {
+        let m = &self.config.motion;
+        let rng = &mut self.rng;
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform();
+        let t = MotionTarget {
+            displacement: std::array::from_fn(|k| u(m.position_min[k], m.position_max[k])),
+            rotation_euler_xyz: std::array::from_fn(|_| u(m.angle_min, m.angle_max)),
+        };
+        t.target_pose(&self.label.object_grasp_pose).isometry()
     }
 
-    /// Starts an episode of kind `episode` at the label's grasp configuration with the object at
-    /// its grasp pose, as [`Self::reset_at_label`], but controlled by the actions from there
-    /// (the start-state curriculum's starts; a zero action holds the label pose).
-    pub fn reset_at_label_pose(&mut self, episode: Episode) -> Result<(), SimError> {
-        self.start_at_label(episode, false)
+    /// The environment's generator (saved in checkpoints).
+    pub fn rng_state(&self) -> Xorshift {
+        self.rng.clone()
     }
 
-    /// The label's grasp configuration and object grasp pose as the episode's start; `hold`
-    /// fixes the PD targets there.
-    fn start_at_label(&mut self, episode: Episode, hold: bool) -> Result<(), SimError> {
-        self.episode = episode;
+    /// Restores the generator saved by [`Self::rng_state`].
+    pub fn set_rng_state(&mut self, rng: Xorshift) {
+        self.rng = rng;
+    }
+
+    /// The label's grasp configuration and object grasp pose; `hold` fixes the PD targets
+    /// there.
+    fn place_at_label(&mut self, hold: bool) -> Result<(), SimError> {
         let q = self.label.grasp_qpos.clone();
-        self.place(&q, self.label.object_grasp_pose, hold)?;
-        self.switch_phase_when_due();
-        Ok(())
+        self.place(&q, self.label.object_grasp_pose, hold)
     }
 
     /// Coordinate `k` (≥ 6, rad) of the fingers an episode starts with, before noise.
@@ -200,14 +319,15 @@ impl GraspEnv {
     }
 
     /// The label's initial state (fingers per `task.initial_fingers`), with the reference's
-    /// noise when `rng` is given.
-    fn reset_to_start(&mut self, rng: Option<&mut Xorshift>) -> Result<(), SimError> {
+    /// noise from the environment's generator when `noise`.
+    fn place_at_approach(&mut self, noise: bool) -> Result<(), SimError> {
         let mut init = self.label.initial_qpos.clone();
         for (k, v) in init.iter_mut().enumerate().skip(6) {
             *v = self.initial_finger(k);
         }
-        if let Some(rng) = rng {
+        if noise {
             let c = &self.config;
+            let rng = &mut self.rng;
             init[0] += (rng.uniform() * 2.0 - 1.0) * c.reset_noise_xy;
             init[1] += (rng.uniform() * 2.0 - 1.0) * c.reset_noise_xy;
             init[2] += c.reset_offset_z;
@@ -241,7 +361,6 @@ impl GraspEnv {
         self.action_mean = q;
         self.phase = Phase::Grasp;
         self.last_step_phase = Phase::Grasp;
-        self.motion_target = self.label.object_grasp_pose.isometry();
         self.motion_step = 0;
         self.frozen_fingers = None;
         self.step = 0;
@@ -356,9 +475,8 @@ impl GraspEnv {
         let reset_after_nan = match self.world.step_control() {
             Ok(()) => false,
             Err(SimError::NonFiniteState(_)) => {
-                let target = self.motion_target;
-                self.reset(self.episode, None)?;
-                self.motion_target = target;
+                self.place_at_approach(false)?;
+                self.switch_phase_when_due();
                 true
             }
             Err(e) => return Err(e),
@@ -404,6 +522,7 @@ impl GraspEnv {
         Ok(StepOutcome {
             reward,
             reset_after_nan,
+            phase: self.last_step_phase,
             motion_reward,
         })
     }
@@ -498,35 +617,20 @@ impl GraspEnv {
     }
 
     /// Leaves the grasp phase once the episode's grasp steps are done, for the phase its kind
-    /// names (a training episode without a motion phase stays in the grasp phase).
+    /// names (a training episode without a motion or test phase stays in the grasp phase).
     fn switch_phase_when_due(&mut self) {
         if self.phase != Phase::Grasp {
             return;
         }
-        match self.episode {
-            Episode::Training => {
-                if self.step != self.config.grasp_steps {
-                    return;
-                }
-                let motion = &self.config.motion;
-                if motion.steps > 0 {
-                    self.enter_motion_mode(motion.freeze_fingers);
-                } else if self.config.test_phase_in_training {
-                    self.enter_test_mode();
-                }
-            }
-            Episode::StabilityTest { grasp_steps } => {
-                if self.step == grasp_steps {
-                    self.enter_test_mode();
-                }
-            }
-            Episode::Motion {
-                grasp_steps,
-                freeze_fingers,
-            } => {
-                if self.step == grasp_steps {
-                    self.enter_motion_mode(freeze_fingers);
-                }
+        match self.episode.phase_at(self.step, &self.config) {
+            Phase::Grasp => {}
+            Phase::Test => self.enter_test_mode(),
+            Phase::Motion => {
+                let freeze = match self.episode {
+                    Episode::Motion { freeze_fingers, .. } => freeze_fingers,
+                    _ => self.config.motion.freeze_fingers,
+                };
+                self.enter_motion_mode(freeze);
             }
         }
     }
@@ -561,12 +665,6 @@ impl GraspEnv {
         self.motion_target
     }
 
-    /// Sets the object's target pose (world) ahead of the motion phase, so that controllers
-    /// that observe it see it from the first step; a reset clears it.
-    pub fn set_motion_target(&mut self, target: Isometry3<f64>) {
-        self.motion_target = target;
-    }
-
     /// The object's current pose (world).
     pub fn object_pose(&self) -> Isometry3<f64> {
         self.state.object_pose.isometry()
@@ -593,6 +691,11 @@ impl GraspEnv {
         self.step
     }
 
+    /// The kind of the current episode.
+    pub fn episode(&self) -> Episode {
+        self.episode
+    }
+
     /// The task state after the last step.
     pub fn state(&self) -> &TaskState {
         &self.state
@@ -616,5 +719,44 @@ impl GraspEnv {
     /// The task settings.
     pub fn config(&self) -> &GraspTaskConfig {
         &self.config
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_schedule_names_the_phase_of_every_step() {
+        let mut task = GraspTaskConfig::default();
+        let test = Episode::StabilityTest {
+            grasp_steps: 2,
+            test_steps: 3,
+        };
+        let phases: Vec<Phase> = (0..5).map(|k| test.phase_at(k, &task)).collect();
+        use Phase::{Grasp, Motion, Test};
+        assert_eq!(phases, [Grasp, Grasp, Test, Test, Test]);
+        assert_eq!(test.steps(&task), 5);
+        // A training episode stays in the grasp phase unless it has a test or motion phase.
+        task.grasp_steps = 3;
+        task.trail_steps = 2;
+        task.motion.steps = 0;
+        task.test_phase_in_training = false;
+        assert_eq!(Episode::Training.steps(&task), 5);
+        assert_eq!(Episode::Training.phase_at(4, &task), Grasp);
+        task.test_phase_in_training = true;
+        assert_eq!(Episode::Training.phase_at(3, &task), Test);
+        task.motion.steps = 4;
+        assert_eq!(Episode::Training.steps(&task), 7);
+        assert_eq!(Episode::Training.phase_at(2, &task), Grasp);
+        assert_eq!(Episode::Training.phase_at(3, &task), Motion);
+        let motion = Episode::Motion {
+            grasp_steps: 0,
+            motion_steps: 2,
+            freeze_fingers: true,
+            target: Isometry3::identity(),
+        };
+        assert_eq!(motion.phase_at(0, &task), Motion);
+        assert_eq!(motion.steps(&task), 2);
     }
 }

@@ -7,6 +7,7 @@ pub const ACTION_DIM: usize = crate::sim::hand_model::MANO_COORDS;
 
 pub mod base_controller;
 pub mod config;
+pub mod driver;
 pub mod features;
 pub mod goal;
 pub mod grasp_env;

@@ -4,30 +4,20 @@
 
 use crate::data::labels::GraspLabel;
 use crate::data::mesh::{object_spec, MeshCollision};
-use crate::data::motion_targets::MotionTarget;
-use crate::env::config::{GraspTaskConfig, MotionPhaseConfig};
-use crate::env::grasp_env::{Episode, GraspEnv};
+use crate::env::config::GraspTaskConfig;
+use crate::env::grasp_env::{Episode, GraspEnv, Phase, Start};
 use crate::env::reward::RewardTerms;
 use crate::env::ACTION_DIM;
-use crate::rng::{Rng, Xorshift};
+use crate::rng::Xorshift;
 use crate::sim::config::SimConfig;
 use crate::sim::hand_model::HandModel;
 use crate::sim::world::{HandWorld, SimError};
 use rayon::prelude::*;
 use std::path::Path;
 
-/// Overwrites the 6 wrist actions of every row of `actions` (N × 51) with the rows of `wrist`
-/// (N × 6): a wrist controller (learned ψ) acting beside the grasp policy.
-pub fn replace_wrist_actions(actions: &mut [f32], wrist: &[f32]) {
-    for (row, w) in actions.chunks_mut(ACTION_DIM).zip(wrist.chunks(6)) {
-        row[..6].copy_from_slice(w);
-    }
-}
-
 /// The vectorised environments.
 pub struct VecEnv {
     envs: Vec<GraspEnv>,
-    rngs: Vec<Xorshift>,
     pool: rayon::ThreadPool,
     /// Episodes reset because the simulation became non-finite, since creation.
     pub nan_resets: usize,
@@ -38,8 +28,13 @@ pub struct VecEnv {
 pub struct VecStep {
     /// Reward per environment.
     pub rewards: Vec<f64>,
-    /// Per environment: the episode ended (only after a non-finite reset).
+    /// Per environment: the episode ended early, restarted after a non-finite state (an
+    /// episode's last step is not marked: its return is bootstrapped).
     pub dones: Vec<bool>,
+    /// Per environment: the phase the step was taken in.
+    pub phases: Vec<Phase>,
+    /// The observations after the step, row-major (N × [`VecEnv::observation_dim`]).
+    pub observations: Vec<f32>,
     /// Per environment: the reward terms.
     pub terms: Vec<RewardTerms>,
     /// Per environment: the motion reward (0 outside the motion phase).
@@ -74,18 +69,17 @@ impl VecEnv {
         let limits = model.dof_limits();
         let envs = pool.install(|| {
             jobs.into_par_iter()
-                .map(|(label, spec)| {
+                .enumerate()
+                .map(|(i, (label, spec))| {
                     let world = HandWorld::new(model, sim.clone())?;
-                    GraspEnv::new(world, label, &spec, task.clone(), limits.clone())
+                    let rng =
+                        Xorshift::new(seed.wrapping_mul(0x9E37_79B9).wrapping_add(1 + i as u64));
+                    GraspEnv::new(world, label, &spec, task.clone(), limits.clone(), rng)
                 })
                 .collect::<Result<Vec<_>, SimError>>()
         })?;
-        let rngs = (0..envs.len())
-            .map(|i| Xorshift::new(seed.wrapping_mul(0x9E37_79B9).wrapping_add(1 + i as u64)))
-            .collect();
         Ok(Self {
             envs,
-            rngs,
             pool,
             nan_resets: 0,
         })
@@ -116,65 +110,57 @@ impl VecEnv {
         &self.envs
     }
 
-    /// The per-environment noise generators (saved in checkpoints).
+    /// The per-environment generators (saved in checkpoints).
     pub fn rng_states(&self) -> Vec<Xorshift> {
-        self.rngs.clone()
+        self.envs.iter().map(GraspEnv::rng_state).collect()
     }
 
-    /// Restores the noise generators saved by [`Self::rng_states`].
+    /// Restores the generators saved by [`Self::rng_states`].
     pub fn set_rng_states(&mut self, states: Vec<Xorshift>) -> anyhow::Result<()> {
         anyhow::ensure!(
-            states.len() == self.rngs.len(),
+            states.len() == self.envs.len(),
             "checkpoint has {} environment generators, this run {}",
             states.len(),
-            self.rngs.len()
+            self.envs.len()
         );
-        self.rngs = states;
+        for (e, r) in self.envs.iter_mut().zip(states) {
+            e.set_rng_state(r);
+        }
         Ok(())
     }
 
-    /// Starts an episode of kind `episode` in every environment; with `noise`, the reference's
-    /// reset noise.
-    pub fn reset(&mut self, episode: Episode, noise: bool) -> Result<(), SimError> {
+    /// Starts an episode in every environment from `start`, of kind `episode(i)` for
+    /// environment i, and returns the observations (N × [`Self::observation_dim`]).
+    pub fn reset(
+        &mut self,
+        start: Start,
+        episode: impl Fn(usize) -> Episode + Sync,
+    ) -> Result<Vec<f32>, SimError> {
         let envs = &mut self.envs;
-        let rngs = &mut self.rngs;
         self.pool.install(|| {
             envs.par_iter_mut()
-                .zip(rngs.par_iter_mut())
-                .try_for_each(|(e, r)| e.reset(episode, noise.then_some(r)))
-        })
+                .enumerate()
+                .try_for_each(|(i, e)| e.reset(start, episode(i)))
+        })?;
+        let mut obs = Vec::new();
+        self.observe(&mut obs);
+        Ok(obs)
     }
 
-    /// Starts a training episode in every environment: with probability `label_start_share`
-    /// (drawn from the environment's generator only when above 0) at its label's grasp pose,
-    /// not held ([`GraspEnv::reset_at_label_pose`]), else at the noisy initial state.
-    pub fn reset_training(&mut self, label_start_share: f64) -> Result<(), SimError> {
-        if label_start_share <= 0.0 {
-            return self.reset(Episode::Training, true);
-        }
-        let envs = &mut self.envs;
-        let rngs = &mut self.rngs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .zip(rngs.par_iter_mut())
-                .try_for_each(|(e, r)| {
-                    if r.uniform() < label_start_share {
-                        e.reset_at_label_pose(Episode::Training)
-                    } else {
-                        e.reset(Episode::Training, Some(r))
-                    }
-                })
-        })
+    /// Control steps of the current episode (every environment's kind has the same length).
+    pub fn episode_steps(&self) -> usize {
+        self.envs
+            .first()
+            .map_or(0, |e| e.episode().steps(e.config()))
     }
 
-    /// Starts an episode of kind `episode` in every environment at its label's grasp pose,
-    /// held by PD (GT+PD).
-    pub fn reset_at_labels(&mut self, episode: Episode) -> Result<(), SimError> {
-        let envs = &mut self.envs;
-        self.pool.install(|| {
-            envs.par_iter_mut()
-                .try_for_each(|e| e.reset_at_label(episode))
-        })
+    /// The phase the step of index `k` (0-based) of the current episode is taken in, by the
+    /// schedule of its kind (shared by every environment; one restarted after a non-finite
+    /// state may lag behind it).
+    pub fn phase_at(&self, k: usize) -> Phase {
+        self.envs
+            .first()
+            .map_or(Phase::Grasp, |e| e.episode().phase_at(k, e.config()))
     }
 
     /// Writes all observations, row-major (N × observation_dim).
@@ -205,62 +191,39 @@ impl VecEnv {
         });
     }
 
-    /// Sets environment i's object target pose to `targets[i]` ahead of the motion phase.
-    pub fn set_motion_targets(
-        &mut self,
-        targets: &[nalgebra::Isometry3<f64>],
-    ) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            targets.len() == self.envs.len(),
-            "{} motion targets for {} environments",
-            targets.len(),
-            self.envs.len()
-        );
-        for (e, t) in self.envs.iter_mut().zip(targets) {
-            e.set_motion_target(*t);
-        }
-        Ok(())
-    }
-
-    /// One motion target per environment, sampled (from the learner's generator `rng`) in the
-    /// ranges of `m` around its label's object grasp pose.
-    pub fn sample_motion_targets(
-        &self,
-        m: &MotionPhaseConfig,
-        rng: &mut Rng,
-    ) -> Vec<nalgebra::Isometry3<f64>> {
-        self.envs
-            .iter()
-            .map(|e| {
-                let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.uniform();
-                let t = MotionTarget {
-                    displacement: std::array::from_fn(|k| u(m.position_min[k], m.position_max[k])),
-                    rotation_euler_xyz: std::array::from_fn(|_| u(m.angle_min, m.angle_max)),
-                };
-                t.target_pose(&e.label().object_grasp_pose).isometry()
-            })
-            .collect()
-    }
-
     /// Every environment's scripted-expert action, row-major (N × 51).
     pub fn expert_actions(&self) -> Vec<f32> {
         self.envs.iter().flat_map(GraspEnv::expert_action).collect()
     }
 
-    /// Steps every environment with its action row (N × 51).
+    /// Steps every environment with its action row (N × 51); the outcome carries the
+    /// observations after the step.
     pub fn step(&mut self, actions: &[f32]) -> Result<VecStep, SimError> {
+        // Never 0 where there are environments; `max` keeps an empty set's chunking valid.
+        let dim = self.observation_dim().max(1);
+        let mut observations = vec![0.0; self.envs.len() * dim];
         let envs = &mut self.envs;
         let outcomes = self.pool.install(|| {
             envs.par_iter_mut()
                 .zip(actions.par_chunks(ACTION_DIM))
-                .map(|(e, a)| e.step(a))
+                .zip(observations.par_chunks_mut(dim))
+                .map_init(Vec::new, |buf, ((e, a), row)| {
+                    let o = e.step(a)?;
+                    e.observe(buf);
+                    row.copy_from_slice(buf);
+                    Ok(o)
+                })
                 .collect::<Result<Vec<_>, SimError>>()
         })?;
-        let mut out = VecStep::default();
+        let mut out = VecStep {
+            observations,
+            ..Default::default()
+        };
         for o in outcomes {
             self.nan_resets += usize::from(o.reset_after_nan);
             out.rewards.push(o.reward.total);
             out.dones.push(o.reset_after_nan);
+            out.phases.push(o.phase);
             out.terms.push(o.reward);
             out.motion_rewards.push(o.motion_reward);
         }

@@ -3,8 +3,9 @@
 //! position) and the geodesic distance of the orientations (rad, the angle of R_targetᵀ·R).
 
 use crate::data::episode::EpisodeRecord;
-use crate::env::grasp_env::Episode;
-use crate::env::vec_env::VecEnv;
+use crate::env::driver::{run_episodes, wrist_takes_over, Agent};
+use crate::env::grasp_env::{Episode, Start};
+use crate::env::vec_env::{VecEnv, VecStep};
 use crate::eval::runner::{new_records, record_step, Controller};
 use crate::rl::checkpoint::PolicySnapshot;
 use nalgebra::Isometry3;
@@ -65,14 +66,13 @@ impl MotionTotals {
     }
 }
 
-/// Runs `grasp_steps` of grasp phase (policy acting, deterministic), then `motion_steps` of
-/// motion toward
-/// `targets[i]` for environment i; `label_of(i)` and `target_of(i)` name the label and target.
-/// With `freeze_fingers` the fingers are held by PD at their pose at the switch ("static
-/// grasp"). With `wrist_policy` (learned ψ), that policy's 6 actions replace the controller's
-/// wrist actions in the motion phase. The targets are set before the grasp phase, so
-/// controllers that observe them (Flat-RL) see them from the first step. With `record`, every
-/// control step of every episode is recorded.
+/// Runs `grasp_steps` of grasp phase (the controller acting, deterministic), then
+/// `motion_steps` of motion toward `targets[i]` for environment i; `label_of(i)` and
+/// `target_of(i)` name the label and target. With `freeze_fingers` the fingers are held by PD
+/// at their pose at the switch ("static grasp"). With `wrist_policy` (learned ψ), that
+/// policy's 6 actions replace the controller's wrist actions in the motion phase. The targets
+/// are part of the episode from its reset, so controllers that observe them (Flat-RL) see them
+/// from the first step. With `record`, every control step of every episode is recorded.
 #[allow(clippy::too_many_arguments)]
 pub fn motion_episodes(
     venv: &mut VecEnv,
@@ -86,37 +86,29 @@ pub fn motion_episodes(
     target_of: impl Fn(usize) -> usize,
     record: bool,
 ) -> anyhow::Result<(Vec<MotionResult>, Vec<EpisodeRecord>)> {
-    let n = venv.len();
-    venv.reset(
-        Episode::Motion {
-            grasp_steps,
-            freeze_fingers,
-        },
-        false,
-    )?;
-    venv.set_motion_targets(targets)?;
-    let mut records = if record {
-        new_records(venv, &label_of)
-    } else {
-        Vec::new()
+    anyhow::ensure!(
+        targets.len() == venv.len(),
+        "{} motion targets for {} environments",
+        targets.len(),
+        venv.len()
+    );
+    let mut agent = MotionAgent {
+        controller,
+        wrist_policy,
+        label_of: &label_of,
+        records: record.then(Vec::new),
     };
-    let mut obs = Vec::new();
-    let mut motion_obs = Vec::new();
-    for k in 0..grasp_steps + motion_steps {
-        if record {
-            record_step(venv, &mut records);
-        }
-        venv.observe(&mut obs);
-        let mut a = controller.act(venv, &obs);
-        if let (Some(wrist), true) = (wrist_policy, k >= grasp_steps) {
-            venv.observe_motion(&mut motion_obs);
-            crate::env::vec_env::replace_wrist_actions(&mut a, &wrist.act_mean(&motion_obs, n));
-        }
-        venv.step(&a)?;
-    }
-    if record {
-        record_step(venv, &mut records);
-    }
+    run_episodes(
+        venv,
+        Start::Approach { noise: false },
+        |i| Episode::Motion {
+            grasp_steps,
+            motion_steps,
+            freeze_fingers,
+            target: targets[i],
+        },
+        &mut agent,
+    )?;
     let results = venv
         .envs()
         .iter()
@@ -134,7 +126,39 @@ pub fn motion_episodes(
             }
         })
         .collect();
-    Ok((results, records))
+    Ok((results, agent.records.unwrap_or_default()))
+}
+
+/// A motion episode's agent: the controller, a learned ψ taking over the wrist in the motion
+/// phase, and the recorder.
+struct MotionAgent<'a, L> {
+    controller: &'a Controller<'a>,
+    wrist_policy: Option<&'a PolicySnapshot>,
+    label_of: &'a L,
+    records: Option<Vec<EpisodeRecord>>,
+}
+
+impl<L: Fn(usize) -> usize> Agent for MotionAgent<'_, L> {
+    fn started(&mut self, venv: &VecEnv) {
+        if let Some(r) = &mut self.records {
+            *r = new_records(venv, self.label_of);
+            record_step(venv, r);
+        }
+    }
+
+    fn act(&mut self, venv: &VecEnv, observations: &[f32], k: usize) -> Vec<f32> {
+        let mut a = self.controller.act(venv, observations);
+        if let Some(wrist) = self.wrist_policy {
+            wrist_takes_over(venv, k, &mut a, |obs| wrist.act_mean(obs, venv.len()));
+        }
+        a
+    }
+
+    fn stepped(&mut self, venv: &VecEnv, _outcome: &VecStep, _k: usize) {
+        if let Some(r) = &mut self.records {
+            record_step(venv, r);
+        }
+    }
 }
 
 #[cfg(test)]

@@ -3,8 +3,9 @@
 
 use crate::data::episode::EpisodeRecord;
 use crate::env::base_controller::BaseController;
-use crate::env::grasp_env::{Episode, Phase};
-use crate::env::vec_env::VecEnv;
+use crate::env::driver::{run_episodes, Agent};
+use crate::env::grasp_env::{Episode, Phase, Start};
+use crate::env::vec_env::{VecEnv, VecStep};
 use crate::env::ACTION_DIM;
 use crate::eval::grasp_test::{GraspTestResult, SlipTracker, StabilityProtocol};
 use crate::eval::interpenetration::{Interpenetration, InterpenetrationProbe};
@@ -109,63 +110,30 @@ pub fn grasp_stability(
     record: bool,
 ) -> Result<(Vec<GraspTestResult>, Vec<EpisodeRecord>), SimError> {
     let n = venv.len();
+    let start = match controller {
+        Controller::Policy(_) | Controller::Expert | Controller::Base(_) => {
+            Start::Approach { noise: false }
+        }
+        Controller::HoldLabel => Start::HeldLabelPose,
+    };
     let episode = Episode::StabilityTest {
         grasp_steps: protocol.grasp_steps,
+        test_steps: protocol.test_steps,
     };
-    match controller {
-        Controller::Policy(_) | Controller::Expert | Controller::Base(_) => {
-            venv.reset(episode, false)?
-        }
-        Controller::HoldLabel => venv.reset_at_labels(episode)?,
-    }
-    let at_label = match (controller, probe) {
-        (Controller::HoldLabel, Some(p)) => measure_all(venv, p),
-        _ => vec![Interpenetration::NOT_MEASURED; n],
+    let mut test = StabilityTest {
+        controller,
+        probe,
+        label_of: &label_of,
+        record,
+        records: Vec::new(),
+        at_label: vec![Interpenetration::NOT_MEASURED; n],
+        at_switch: vec![Interpenetration::NOT_MEASURED; n],
+        contact_ratio: vec![f64::NAN; n],
+        trackers: Vec::new(),
     };
-    let mut records = if record {
-        new_records(venv, &label_of)
-    } else {
-        Vec::new()
-    };
-    if record {
-        record_step(venv, &mut records);
-    }
-    let mut obs = Vec::new();
-    for _ in 0..protocol.grasp_steps {
-        venv.observe(&mut obs);
-        let a = controller.act(venv, &obs);
-        venv.step(&a)?;
-        if record {
-            record_step(venv, &mut records);
-        }
-    }
-    let contact_ratio: Vec<f64> = venv.envs().iter().map(|e| e.contact_ratio()).collect();
-    let interpenetration = match probe {
-        Some(p) => measure_all(venv, p),
-        None => vec![Interpenetration::NOT_MEASURED; n],
-    };
-    let position = |e: &crate::env::grasp_env::GraspEnv| e.state().object_pose.position;
-    let mut trackers: Vec<SlipTracker> = venv
-        .envs()
-        .iter()
-        .map(|e| SlipTracker::start(position(e)))
-        .collect();
-    for k in 0..protocol.test_steps {
-        venv.observe(&mut obs);
-        let a = controller.act(venv, &obs);
-        venv.step(&a)?;
-        // runner.py observes at the top of its loop: the state after the last test step is
-        // never scored (`runner.py:299-316`).
-        if k + 1 < protocol.test_steps {
-            for (t, e) in trackers.iter_mut().zip(venv.envs()) {
-                t.observe(position(e), e.world().contacts().object_touches_table);
-            }
-        }
-        if record {
-            record_step(venv, &mut records);
-        }
-    }
-    let results = trackers
+    run_episodes(venv, start, |_| episode, &mut test)?;
+    let results = test
+        .trackers
         .iter()
         .zip(venv.envs())
         .enumerate()
@@ -176,16 +144,84 @@ pub fn grasp_stability(
                 object: e.label().object.id,
                 success: score.success,
                 sim_dist_mm: score.sim_dist_mm,
-                contact_ratio: contact_ratio[i],
+                contact_ratio: test.contact_ratio[i],
                 held_steps: score.held_steps,
-                interpenetration_cm3: interpenetration[i].surface_voxels_cm3,
-                intersection_volume_cm3: interpenetration[i].volume_cm3,
-                label_interpenetration_cm3: at_label[i].surface_voxels_cm3,
-                label_intersection_volume_cm3: at_label[i].volume_cm3,
+                interpenetration_cm3: test.at_switch[i].surface_voxels_cm3,
+                intersection_volume_cm3: test.at_switch[i].volume_cm3,
+                label_interpenetration_cm3: test.at_label[i].surface_voxels_cm3,
+                label_intersection_volume_cm3: test.at_label[i].volume_cm3,
             }
         })
         .collect();
-    Ok((results, records))
+    Ok((results, test.records))
+}
+
+/// The stability test as an agent: the controller acts; at the end of the grasp phase the
+/// contact ratio and the interpenetration are taken and the slip trackers start; each test step
+/// but the last is scored.
+struct StabilityTest<'a, L> {
+    controller: &'a Controller<'a>,
+    probe: Option<&'a InterpenetrationProbe>,
+    label_of: &'a L,
+    record: bool,
+    records: Vec<EpisodeRecord>,
+    at_label: Vec<Interpenetration>,
+    at_switch: Vec<Interpenetration>,
+    contact_ratio: Vec<f64>,
+    trackers: Vec<SlipTracker>,
+}
+
+impl<L: Fn(usize) -> usize> StabilityTest<'_, L> {
+    /// The grasp phase is over: what the test reads at the switch.
+    fn grasp_phase_over(&mut self, venv: &VecEnv) {
+        self.contact_ratio = venv.envs().iter().map(|e| e.contact_ratio()).collect();
+        if let Some(p) = self.probe {
+            self.at_switch = measure_all(venv, p);
+        }
+        self.trackers = venv
+            .envs()
+            .iter()
+            .map(|e| SlipTracker::start(e.state().object_pose.position))
+            .collect();
+    }
+}
+
+impl<L: Fn(usize) -> usize> Agent for StabilityTest<'_, L> {
+    fn started(&mut self, venv: &VecEnv) {
+        if let (Controller::HoldLabel, Some(p)) = (self.controller, self.probe) {
+            self.at_label = measure_all(venv, p);
+        }
+        if self.record {
+            self.records = new_records(venv, self.label_of);
+            record_step(venv, &mut self.records);
+        }
+        if venv.phase_at(0) != Phase::Grasp {
+            self.grasp_phase_over(venv);
+        }
+    }
+
+    fn act(&mut self, venv: &VecEnv, observations: &[f32], _k: usize) -> Vec<f32> {
+        self.controller.act(venv, observations)
+    }
+
+    fn stepped(&mut self, venv: &VecEnv, _outcome: &VecStep, k: usize) {
+        if venv.phase_at(k) == Phase::Grasp && venv.phase_at(k + 1) != Phase::Grasp {
+            self.grasp_phase_over(venv);
+        }
+        // runner.py observes at the top of its loop: the state after the last test step is
+        // never scored (`runner.py:299-316`).
+        if venv.phase_at(k) == Phase::Test && k + 1 < venv.episode_steps() {
+            for (t, e) in self.trackers.iter_mut().zip(venv.envs()) {
+                t.observe(
+                    e.state().object_pose.position,
+                    e.world().contacts().object_touches_table,
+                );
+            }
+        }
+        if self.record {
+            record_step(venv, &mut self.records);
+        }
+    }
 }
 
 /// Both interpenetration measures of every environment's current pose.

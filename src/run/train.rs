@@ -9,8 +9,10 @@
 use crate::data::labels::GraspLabel;
 use crate::data::perturb::{perturb_label, LabelPerturbation};
 use crate::env::config::MotionController;
+use crate::env::driver::{run_episodes, wrist_takes_over, Agent};
+use crate::env::grasp_env::{self, Episode};
 use crate::env::reward::RewardTerms;
-use crate::env::vec_env::{replace_wrist_actions, VecEnv, VecStep};
+use crate::env::vec_env::{VecEnv, VecStep};
 use crate::env::ACTION_DIM;
 use crate::eval::grasp_test::{GraspTestTotals, StabilityProtocol};
 use crate::eval::runner::{grasp_stability, Controller};
@@ -263,50 +265,34 @@ impl Trainer {
     fn collect(&mut self) -> anyhow::Result<Collected> {
         let t0 = Instant::now();
         let n_envs = self.venv.len();
-        let motion = self.cfg.task.motion.clone();
-        let grasp_steps = self.cfg.task.grasp_steps;
-        self.venv
-            .reset_training(self.cfg.curriculum.share_at(self.iteration + 1))?;
-        let mut rollout = Rollout::new(n_envs, self.cfg.ppo.sampling_std(&self.learner));
-        let mut metrics = IterationMetrics {
-            iteration: self.iteration + 1,
-            ..Default::default()
+        let imitating = self.imitating();
+        let mut agent = Sampler {
+            role: &self.role,
+            learner: &self.learner,
+            normalizer: &mut self.normalizer,
+            rng: &mut self.rng,
+            imitating,
+            grasp_steps: self.cfg.task.grasp_steps,
+            rollout: Rollout::new(n_envs, self.cfg.ppo.sampling_std(&self.learner)),
+            learner_acted: false,
+            sums: RewardTerms::default(),
+            learner_reward: 0.0,
+            contact_ratio_end_of_grasp: 0.0,
         };
         let nan_before = self.venv.nan_resets;
-        // Flat-RL and learned ψ observe the target from the first step: sample it up front.
-        let targets_up_front = motion.steps > 0 && motion.controller != MotionController::Psi;
-        if targets_up_front {
-            let t = self.venv.sample_motion_targets(&motion, &mut self.rng);
-            self.venv.set_motion_targets(&t)?;
-        }
-        let mut sums = RewardTerms::default();
-        let mut learner_reward = 0.0;
-        for step in 0..self.cfg.task.episode_steps() {
-            let (actions, learner_acted) = self.act(&mut rollout, step >= grasp_steps);
-            let last_grasp_step = step + 1 == grasp_steps;
-            if last_grasp_step && motion.steps > 0 && !targets_up_front {
-                // ψ's targets are drawn when the grasp phase ends (after this step's actions).
-                let t = self.venv.sample_motion_targets(&motion, &mut self.rng);
-                self.venv.set_motion_targets(&t)?;
-            }
-            // The environments enter the motion phase themselves after this step.
-            let out = self.venv.step(&actions)?;
-            let rewards = self.learner_rewards(&out);
-            if learner_acted {
-                rollout.record(rewards, &out.dones);
-            }
-            for (t, r) in out.terms.iter().zip(rewards) {
-                learner_reward += r;
-                sums.accumulate(t);
-            }
-            if last_grasp_step {
-                metrics.contact_ratio_end_of_grasp =
-                    out.terms.iter().map(|t| t.contact).sum::<f64>() / n_envs as f64;
-            }
-        }
+        let start = grasp_env::Start::Curriculum {
+            label_share: self.cfg.curriculum.share_at(self.iteration + 1),
+        };
+        run_episodes(&mut self.venv, start, |_| Episode::Training, &mut agent)?;
         let total = (self.cfg.task.episode_steps() * n_envs) as f64;
-        metrics.mean_reward = learner_reward / total;
-        metrics.terms = sums.divided_by(total);
+        let mut metrics = IterationMetrics {
+            iteration: self.iteration + 1,
+            mean_reward: agent.learner_reward / total,
+            terms: agent.sums.divided_by(total),
+            contact_ratio_end_of_grasp: agent.contact_ratio_end_of_grasp,
+            ..Default::default()
+        };
+        let rollout = agent.rollout;
         (metrics.motion_mpe_m, metrics.motion_geodesic_rad) = self.motion_errors();
         metrics.nan_resets = self.venv.nan_resets - nan_before;
         Ok(Collected {
@@ -314,51 +300,6 @@ impl Trainer {
             metrics,
             collect_s: t0.elapsed().as_secs_f64(),
         })
-    }
-
-    /// The actions of one step (N × 51) and whether the learner chose them (a learned ψ acts
-    /// only in the motion phase; before it the frozen grasp policy acts alone, by its mean).
-    fn act(&mut self, rollout: &mut Rollout, motion_phase: bool) -> (Vec<f32>, bool) {
-        let n_envs = self.venv.len();
-        let mut obs = Vec::new();
-        self.venv.observe(&mut obs);
-        match &self.role {
-            Role::Wrist(grasp) => {
-                let mut actions = grasp.act_mean(&obs, n_envs);
-                if motion_phase {
-                    let mut motion_obs = Vec::new();
-                    self.venv.observe_motion(&mut motion_obs);
-                    if let Some(n) = &mut self.normalizer {
-                        n.update(&motion_obs);
-                        n.apply(&mut motion_obs);
-                    }
-                    let wrist = rollout.act(&self.learner, &motion_obs, &mut self.rng);
-                    replace_wrist_actions(&mut actions, &wrist);
-                }
-                (actions, motion_phase)
-            }
-            Role::Grasp => {
-                if let Some(n) = &mut self.normalizer {
-                    n.update(&obs);
-                    n.apply(&mut obs);
-                }
-                if self.imitating() {
-                    let actions = self.venv.expert_actions();
-                    rollout.follow(&self.learner, &obs, &actions);
-                    (actions, true)
-                } else {
-                    (rollout.act(&self.learner, &obs, &mut self.rng), true)
-                }
-            }
-        }
-    }
-
-    /// The learner's reward of a step: the motion reward for a learned ψ, else the grasp reward.
-    fn learner_rewards<'a>(&self, out: &'a VecStep) -> &'a [f64] {
-        match self.role {
-            Role::Wrist(_) => &out.motion_rewards,
-            Role::Grasp => &out.rewards,
-        }
     }
 
     /// Mean position (m) and geodesic (rad) error of the objects to their motion targets
@@ -481,6 +422,80 @@ impl Trainer {
             Role::Grasp => "policy.json",
         };
         write_json_atomic(&self.dir.join(policy_file), &self.policy())
+    }
+}
+
+/// The learner sampling one training episode: it acts (or, cloning, follows the scripted
+/// expert) and records the rollout; as a learned ψ it acts only in the motion phase, beside the
+/// frozen grasp policy's mean.
+struct Sampler<'a> {
+    role: &'a Role,
+    learner: &'a LearnerState,
+    normalizer: &'a mut Option<ObsNormalizer>,
+    rng: &'a mut Rng,
+    imitating: bool,
+    grasp_steps: usize,
+    rollout: Rollout,
+    /// Whether the learner chose the actions of the current step.
+    learner_acted: bool,
+    sums: RewardTerms,
+    learner_reward: f64,
+    contact_ratio_end_of_grasp: f64,
+}
+
+impl Sampler<'_> {
+    /// The observations as the learner sees them (normalised, the statistics updated first).
+    fn normalised(&mut self, obs: &mut [f32]) {
+        if let Some(n) = self.normalizer.as_mut() {
+            n.update(obs);
+            n.apply(obs);
+        }
+    }
+}
+
+impl Agent for Sampler<'_> {
+    fn act(&mut self, venv: &VecEnv, observations: &[f32], k: usize) -> Vec<f32> {
+        let role = self.role;
+        match role {
+            Role::Wrist(grasp) => {
+                let mut actions = grasp.act_mean(observations, venv.len());
+                self.learner_acted = wrist_takes_over(venv, k, &mut actions, |motion_obs| {
+                    self.normalised(motion_obs);
+                    self.rollout.act(self.learner, motion_obs, self.rng)
+                });
+                actions
+            }
+            Role::Grasp => {
+                let mut obs = observations.to_vec();
+                self.normalised(&mut obs);
+                self.learner_acted = true;
+                if self.imitating {
+                    let actions = venv.expert_actions();
+                    self.rollout.follow(self.learner, &obs, &actions);
+                    actions
+                } else {
+                    self.rollout.act(self.learner, &obs, self.rng)
+                }
+            }
+        }
+    }
+
+    fn stepped(&mut self, venv: &VecEnv, out: &VecStep, k: usize) {
+        let rewards = match self.role {
+            Role::Wrist(_) => &out.motion_rewards,
+            Role::Grasp => &out.rewards,
+        };
+        if self.learner_acted {
+            self.rollout.record(rewards, &out.dones);
+        }
+        for (t, r) in out.terms.iter().zip(rewards) {
+            self.learner_reward += r;
+            self.sums.accumulate(t);
+        }
+        if k + 1 == self.grasp_steps {
+            self.contact_ratio_end_of_grasp =
+                out.terms.iter().map(|t| t.contact).sum::<f64>() / venv.len() as f64;
+        }
     }
 }
 
