@@ -126,7 +126,9 @@ fn bench_ppo(
     rounds: usize,
     torch_python: Option<&Path>,
 ) -> anyhow::Result<()> {
-    use crate::rl::ppo::{update, LearnerState, PpoConfig, Rollout};
+    use crate::rl::optimizer::LearnerState;
+    use crate::rl::ppo::{update, Rollout};
+    use crate::rl::ppo_config::PpoConfig;
     use crate::rng::Rng;
     let cfg = PpoConfig::default();
     let mut rng = Rng::new(1);

@@ -4,8 +4,8 @@
 //! base64 ([`crate::io::packed_f32`]; files with plain number arrays still read).
 
 use crate::rl::normalizer::ObsNormalizer;
+use crate::rl::optimizer::LearnerState;
 use crate::rl::policy::{evaluate, PolicyLayout};
-use crate::rl::ppo::LearnerState;
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 

@@ -1,12 +1,12 @@
 //! Behaviour cloning: the actor's mean regressed onto a teacher's actions and the critic onto
 //! the returns of the teacher's rollout, over the flat networks, minibatches, gradient clip and
-//! Adam of [`crate::rl::ppo`], so that PPO can continue from where the teacher left the
+//! Adam of PPO ([`crate::rl::ppo`], [`crate::rl::optimizer`]), so that PPO can continue from where the teacher left the
 //! networks. Knows nothing about hands.
 
-use crate::rl::ppo::{
-    adam_step, clip_global_norm, epoch_minibatches, gather_rows, mlp, LearnerState, NetworkLeaves,
-    PpoConfig, Rollout, UpdateStats,
-};
+use crate::rl::network::{mlp, NetworkLeaves};
+use crate::rl::optimizer::{adam_step, clip_global_norm, LearnerState};
+use crate::rl::ppo::{epoch_minibatches, gather_rows, Rollout, UpdateStats};
+use crate::rl::ppo_config::PpoConfig;
 use crate::rng::Rng;
 use burn::tensor::{Device, Tensor, TensorData};
 

@@ -7,7 +7,7 @@ use crate::data::perturb::LabelPerturbation;
 use crate::env::config::GraspTaskConfig;
 use crate::eval::grasp_test::StabilityProtocol;
 use crate::io::json::read_json;
-use crate::rl::ppo::PpoConfig;
+use crate::rl::ppo_config::PpoConfig;
 use crate::run::search::BaseSearch;
 use crate::sim::config::SimConfig;
 use anyhow::Context;

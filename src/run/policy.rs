@@ -167,7 +167,7 @@ mod tests {
         let mut rng = crate::rng::Rng::new(3);
         let ck = crate::rl::checkpoint::Checkpoint {
             iteration: 2,
-            learner: crate::rl::ppo::LearnerState::new(4, 2, &cfg.ppo, &mut rng),
+            learner: crate::rl::optimizer::LearnerState::new(4, 2, &cfg.ppo, &mut rng),
             normalizer: None,
             rng,
             env_rngs: Vec::<u64>::new(),

@@ -418,7 +418,7 @@ mod tests {
         let mut rng = crate::rng::Rng::new(7);
         let ck = Checkpoint {
             iteration,
-            learner: crate::rl::ppo::LearnerState::new(5, 3, &cfg.ppo, &mut rng),
+            learner: crate::rl::optimizer::LearnerState::new(5, 3, &cfg.ppo, &mut rng),
             normalizer: None,
             rng,
             env_rngs: vec![Xorshift::new(3), Xorshift::new(4)],
