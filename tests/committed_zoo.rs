@@ -1,7 +1,7 @@
 //! The committed zoos (`assets/pretrained/dexycb-mc/`, and `ho3d-img/` where present): every
-//! entry loads, an entry that carries a checkpoint has a `policy.json` naming that checkpoint (so
-//! the parameters are stored once and `train-grasp --resume` on the entry continues the run that
-//! trained it), all
+//! entry loads, an entry that carries a checkpoint (`pick-checkpoint --keep-checkpoint`) has a
+//! `policy.json` naming that checkpoint (so the parameters are stored once and `train-grasp
+//! --resume` on the entry continues the run that trained it), all
 //! entries of a zoo share one physics and stability protocol (a zoo is evaluated at one), and the
 //! zoo's index names every entry.
 

@@ -135,11 +135,17 @@ fn pick_checkpoint_best_takes_the_checkpoint_that_held_most_training_labels() {
     // The most held, the later on ties.
     let best = held.iter().cloned().fold(f64::MIN, f64::max);
     let want = held.iter().rposition(|&h| h == best).unwrap();
-    let picked: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(entry.join("checkpoints/latest.json")).unwrap(),
-    )
-    .unwrap();
-    assert_eq!(picked["iteration"], want, "held {held:?}");
+    // The entry holds that checkpoint's networks only (no optimiser state by default).
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let picked = read(&entry.join("policy.json"));
+    let chosen = read(&run.join(format!("checkpoints/iter_{want:05}.json")));
+    assert_eq!(
+        picked["params"], chosen["learner"]["params"],
+        "held {held:?}"
+    );
+    assert!(!entry.join("checkpoints").exists());
     // The entry's README names the pick and lists every checkpoint's row.
     let readme = std::fs::read_to_string(entry.join("README.md")).unwrap();
     assert!(

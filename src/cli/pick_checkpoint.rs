@@ -1,6 +1,6 @@
 //! `dgrasp pick-checkpoint`: one checkpoint of a training run as a policy directory of its own
-//! (the policy, the settings, the checkpoint to continue from, the metrics up to it, a README
-//! saying how it was made), named or chosen by the stability test (`--best`).
+//! (the policy, the settings, the metrics up to it, a README saying how it was made; with
+//! `--keep-checkpoint` the full checkpoint to resume from), named or chosen by the stability test (`--best`).
 
 use crate::run::best_checkpoint::{best, score_checkpoints, write_scores_csv};
 use crate::run::entry_readme::write_entry_readme;
@@ -35,6 +35,12 @@ pub struct PickCheckpointArgs {
     /// Threads for the evaluations (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Also keep the full checkpoint (optimiser state and generators, about three times the
+    /// networks) so that `train-grasp --resume OUT` continues the run bit for bit; without it
+    /// OUT holds the networks only, which is what eval, generate and `train-grasp --from OUT`
+    /// need.
+    #[arg(long)]
+    keep_checkpoint: bool,
 }
 
 /// Runs `dgrasp pick-checkpoint`.
@@ -73,14 +79,19 @@ pub fn run(a: PickCheckpointArgs) -> anyhow::Result<()> {
     } else {
         (a.checkpoint.clone(), None)
     };
-    let picked = pick_checkpoint(&checkpoint, &a.out)?;
+    let picked = pick_checkpoint(&checkpoint, &a.out, a.keep_checkpoint)?;
     if let Some(scores) = &scores {
         write_scores_csv(&a.out.join(SCORES_FILE), scores)?;
     }
     let command: Vec<String> = std::env::args().collect();
     write_entry_readme(&a.out, &picked, scores.as_deref(), &command)?;
+    let continue_with = if picked.kept_checkpoint {
+        "train-grasp --resume"
+    } else {
+        "train-grasp --from"
+    };
     eprintln!(
-        "{}: the policy after iteration {} of {} (eval --policy {0}; train-grasp --resume {0} \
+        "{}: the policy after iteration {} of {} (eval --policy {0}; {continue_with} {0} \
          continues from it; README.md says how it was made)",
         a.out.display(),
         picked.iteration,

@@ -28,6 +28,8 @@ pub struct EntryFacts<'a> {
     pub scores: Option<&'a [CheckpointScore]>,
     /// The `pick-checkpoint` command line.
     pub pick_command: &'a [String],
+    /// The full checkpoint is kept beside the networks (`--keep-checkpoint`).
+    pub kept_checkpoint: bool,
 }
 
 /// A command line as one shell line: the program as `dgrasp`, arguments quoted where the shell
@@ -100,11 +102,29 @@ pub fn entry_readme(f: &EntryFacts) -> String {
         .inputs
         .object
         .map_or(String::new(), |id| format!(" --object {id}"));
+    let (holds, go_on) = if f.kept_checkpoint {
+        (
+            "`policy.json` names `checkpoints/latest.json`, the full checkpoint (networks, \
+             optimiser, generators)",
+            format!(
+                "dgrasp train-grasp --resume {} --iterations N",
+                f.out.display()
+            ),
+        )
+    } else {
+        (
+            "`policy.json` holds the networks (no optimiser state: a new run starts from them)",
+            format!(
+                "dgrasp train-grasp --from {} --labels {}{only} --out NEW",
+                f.out.display(),
+                f.labels
+            ),
+        )
+    };
     text += &format!(
-        "`policy.json` names `checkpoints/latest.json`, the full checkpoint (networks, optimiser, \
-         generators), and `config.json` holds the settings it evaluates with. Evaluate and \
+        "{holds}, and `config.json` holds the settings it evaluates with. Evaluate and \
          continue with\n\n    dgrasp eval --policy {out} --labels {labels}{only}\n    \
-         dgrasp train-grasp --resume {out} --iterations N\n",
+         {go_on}\n",
         out = f.out.display()
     );
     text
@@ -147,6 +167,7 @@ pub fn write_entry_readme(
         labels: &label_argument(&picked.inputs),
         scores,
         pick_command,
+        kept_checkpoint: picked.kept_checkpoint,
     });
     write_atomic(&out.join("README.md"), text.as_bytes())
 }
@@ -203,6 +224,7 @@ mod tests {
             labels: "dexycb_train_labels",
             scores: Some(&scores),
             pick_command: &pick,
+            kept_checkpoint: true,
         });
         assert!(text
             .starts_with("# Grasp policy: 003_cracker_box (object 2) on `dexycb_train_labels`\n"));
@@ -214,5 +236,20 @@ mod tests {
             text.contains("    dgrasp eval --policy z/e --labels dexycb_train_labels --object 2\n")
         );
         assert!(text.contains("    dgrasp train-grasp --resume z/e --iterations N\n"));
+        let light = entry_readme(&EntryFacts {
+            kept_checkpoint: false,
+            out: Path::new("z/e"),
+            run: Path::new("runs/x"),
+            iteration: 5,
+            env_steps: 75_000,
+            inputs: &inputs,
+            labels: "dexycb_train_labels",
+            scores: None,
+            pick_command: &pick,
+        });
+        assert!(light.contains(
+            "    dgrasp train-grasp --from z/e --labels dexycb_train_labels --object 2 --out NEW\n"
+        ));
+        assert!(!light.contains("--resume"));
     }
 }

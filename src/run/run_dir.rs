@@ -259,6 +259,15 @@ pub fn newest_checkpoint(
     obs_dim: usize,
     act_dim: usize,
 ) -> anyhow::Result<(PathBuf, Checkpoint<Vec<Xorshift>>)> {
+    if !dir.is_dir() {
+        let policy = dir.parent().unwrap_or(dir);
+        anyhow::bail!(
+            "--resume: {} holds no checkpoints (a policy picked without --keep-checkpoint keeps \
+             its networks only); start a new run from them with --from {} --out NEW",
+            policy.display(),
+            policy.display()
+        );
+    }
     let mut candidates = vec![dir.join("latest.json")];
     candidates.extend(numbered_checkpoints(dir)?.into_iter().rev().map(|(_, p)| p));
     let mut problems = Vec::new();
@@ -331,17 +340,25 @@ pub struct Picked {
     pub iteration: usize,
     /// Environment steps trained on up to it.
     pub env_steps: u64,
+    /// The full checkpoint was kept (`train-grasp --resume` continues from it bit for bit).
+    pub kept_checkpoint: bool,
 }
 
-/// Makes `out` a run directory holding one checkpoint of a run, so that a chosen iteration
-/// (e.g. the one that held most training labels) becomes a policy that `eval --policy out` runs
-/// and `train-grasp --resume out` continues: `checkpoint` is `<run>/checkpoints/iter_NNNNN.json`
-/// (or `latest.json`); `out` gets the checkpoint as `checkpoints/latest.json` (parameters
-/// packed), a `policy.json` naming it ([`PolicyInCheckpoint`]: the parameters are stored once),
-/// the run's `config.json` and `run.json`, and `metrics.csv` up to the checkpoint's iteration.
-/// Returns the run and the checkpoint's iteration and environment steps. `out` must not hold a
-/// policy already.
-pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<Picked> {
+/// Makes `out` a policy directory of one checkpoint of a run, so that a chosen iteration (e.g.
+/// the one that held most training labels) becomes a policy that `eval --policy out` runs and
+/// `train-grasp --from out` starts from: `checkpoint` is `<run>/checkpoints/iter_NNNNN.json` (or
+/// `latest.json`); `out` gets the networks as `policy.json` (parameters packed), the run's
+/// `config.json` and `run.json`, and `metrics.csv` up to the checkpoint's iteration. With
+/// `keep_checkpoint`, the full checkpoint (optimiser state and generators, about three times
+/// the networks) goes to `checkpoints/latest.json` instead and `policy.json` names it
+/// ([`PolicyInCheckpoint`]: the parameters are stored once), so that `train-grasp --resume out`
+/// continues the run bit for bit. Returns the run and the checkpoint's iteration and
+/// environment steps. `out` must not hold a policy already.
+pub fn pick_checkpoint(
+    checkpoint: &Path,
+    out: &Path,
+    keep_checkpoint: bool,
+) -> anyhow::Result<Picked> {
     let run = checkpoint
         .parent()
         .filter(|d| d.ends_with("checkpoints"))
@@ -369,22 +386,30 @@ pub fn pick_checkpoint(checkpoint: &Path, out: &Path) -> anyhow::Result<Picked> 
         out.display()
     );
     let _lock = create_run_dir(out, &cfg, &inputs, ExistingRun::Refuse)?;
-    write_json_atomic(&out.join("checkpoints/latest.json"), &ck)?;
     let metrics = run.join("metrics.csv");
     if metrics.exists() {
         std::fs::copy(&metrics, out.join("metrics.csv"))
             .with_context(|| format!("copying {}", metrics.display()))?;
         crate::run::metrics::truncate_csv(&out.join("metrics.csv"), ck.iteration)?;
     }
-    let link = PolicyInCheckpoint {
-        checkpoint: PathBuf::from("checkpoints/latest.json"),
-    };
-    write_json_atomic(&out.join("policy.json"), &link)?;
+    if keep_checkpoint {
+        write_json_atomic(&out.join("checkpoints/latest.json"), &ck)?;
+        let link = PolicyInCheckpoint {
+            checkpoint: PathBuf::from("checkpoints/latest.json"),
+        };
+        write_json_atomic(&out.join("policy.json"), &link)?;
+    } else {
+        write_json_atomic(&out.join("policy.json"), &ck.policy())?;
+        // The run directory's empty checkpoint folder: none is kept.
+        std::fs::remove_dir(out.join("checkpoints"))
+            .with_context(|| format!("{}: removing the empty checkpoints/", out.display()))?;
+    }
     Ok(Picked {
         run: run.to_path_buf(),
         inputs,
         iteration: ck.iteration,
         env_steps: ck.env_steps,
+        kept_checkpoint: keep_checkpoint,
     })
 }
 
@@ -437,13 +462,34 @@ mod tests {
     }
 
     #[test]
-    fn a_picked_checkpoint_is_a_policy_and_a_run_to_resume() {
+    fn a_picked_checkpoint_is_a_policy_and_with_its_checkpoint_a_run_to_resume() {
         let tmp = tempfile::tempdir().unwrap();
         let run = tmp.path().join("run");
         let ck = write_run(&run, 3, 5);
-        let out = tmp.path().join("picked");
         let file = run.join("checkpoints/iter_00003.json");
-        let picked = pick_checkpoint(&file, &out).unwrap();
+        // Without the checkpoint: the networks only, the same policy.
+        let light = tmp.path().join("light");
+        assert!(
+            !pick_checkpoint(&file, &light, false)
+                .unwrap()
+                .kept_checkpoint
+        );
+        let snapshot: crate::rl::checkpoint::PolicySnapshot =
+            read_json(&light.join("policy.json")).unwrap();
+        assert_eq!(snapshot, ck.policy());
+        assert_eq!(
+            crate::run::policy::load_policy(&light).unwrap().0,
+            ck.policy()
+        );
+        assert!(!light.join("checkpoints/latest.json").exists());
+        let no_resume = format!(
+            "{:#}",
+            newest_checkpoint(&light.join("checkpoints"), 5, 3).unwrap_err()
+        );
+        assert!(no_resume.contains("--from"), "{no_resume}");
+
+        let out = tmp.path().join("picked");
+        let picked = pick_checkpoint(&file, &out, true).unwrap();
         assert_eq!((picked.iteration, picked.env_steps), (3, 1234));
         assert_eq!(picked.run, run);
 
@@ -462,13 +508,13 @@ mod tests {
         assert_eq!(inputs.object, Some(2));
         TrainConfig::read(&out.join("config.json")).unwrap();
 
-        let again = format!("{:#}", pick_checkpoint(&file, &out).unwrap_err());
+        let again = format!("{:#}", pick_checkpoint(&file, &out, true).unwrap_err());
         assert!(again.contains("already holds a policy.json"), "{again}");
         let loose = tmp.path().join("iter_00003.json");
         std::fs::copy(&file, &loose).unwrap();
         let err = format!(
             "{:#}",
-            pick_checkpoint(&loose, &tmp.path().join("x")).unwrap_err()
+            pick_checkpoint(&loose, &tmp.path().join("x"), false).unwrap_err()
         );
         assert!(err.contains("inside a run's checkpoints/ folder"), "{err}");
     }
