@@ -78,3 +78,64 @@ fn shards_and_a_resumed_run_give_the_dataset_of_one_run() {
         "the zoo's shared copy of the policy generates another dataset than the policy"
     );
 }
+
+/// A dataset directory records what made it (`generate.json`): a run with another seed, goal
+/// space or policy is refused, naming the setting, and leaves the directory as it was; the same
+/// settings with more targets per label continue it.
+#[test]
+fn a_directory_made_with_other_settings_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("set");
+    generate(&out, &[]);
+    let index = std::fs::read_to_string(out.join("index.json")).unwrap();
+    let refused = |args: Vec<&str>, named: &str| {
+        let o = cli_run::dgrasp(&args);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!o.status.success(), "accepted: {args:?}");
+        assert!(err.contains(named), "{named} not in: {err}");
+        assert_eq!(
+            std::fs::read_to_string(out.join("index.json")).unwrap(),
+            index
+        );
+    };
+    let o = out.to_str().unwrap();
+    let base = |extra: &[&'static str], policy: &'static str| -> Vec<&str> {
+        let mut v = vec![
+            "generate",
+            "--policy",
+            policy,
+            "--object",
+            "103",
+            "--threads",
+            "1",
+            "--out",
+            o,
+        ];
+        v.extend_from_slice(extra);
+        v
+    };
+    refused(
+        base(&["--seed", "6"], "assets/pretrained/demo-motion"),
+        "--seed",
+    );
+    refused(
+        base(
+            &["--seed", "5", "--angle-max", "0.2"],
+            "assets/pretrained/demo-motion",
+        ),
+        "goal space",
+    );
+    refused(base(&["--seed", "5"], "assets/pretrained/demo"), "policy");
+    refused(
+        base(
+            &["--seed", "5", "--static-grasp"],
+            "assets/pretrained/demo-motion",
+        ),
+        "--static-grasp",
+    );
+    let more = cli_run::dgrasp_ok(base(
+        &["--seed", "5", "--per-label", "2"],
+        "assets/pretrained/demo-motion",
+    ));
+    assert!(more.contains("(8 already there)"), "{more}");
+}

@@ -1,22 +1,41 @@
 //! Generated datasets (`dgrasp generate`): for every label, K motion targets drawn from a goal
 //! space, each run as grasp + motion (the policy's grasp phase, then ψ or the learned ψ moves the
-//! object), and written as a sequence: our episode npz, GraspXL's layout, and a small JSON of
-//! its target and outcome. Sequences already in the output directory are skipped, so a run that
-//! was stopped continues; the index (`index.json`, `index.csv`) lists every sequence present.
+//! object), and written as a sequence ([`crate::run::sequences`]). Sequences already in the
+//! output directory are skipped, so a run that was stopped continues; `generate.json` records
+//! what made the directory (policy, labels, goal space, seed, schedule), and a run with other
+//! settings is refused rather than mixed into it.
 
-use crate::data::episode::EpisodeRecord;
+use crate::data::data_dir::resolve_motion_targets;
 use crate::data::labels::GraspLabel;
 use crate::data::motion_targets::MotionTarget;
-use crate::eval::motion::MotionResult;
+use crate::env::config::{MotionController, MotionPhaseConfig};
+use crate::eval::motion::motion_episodes;
+use crate::eval::runner::Controller;
+use crate::io::json::{fnv1a64, read_json, write_json_atomic};
+use crate::rl::checkpoint::PolicySnapshot;
 use crate::rng::Rng;
+use crate::run::config::TrainConfig;
+use crate::run::labels::load_label_selection;
+use crate::run::policy::{eval_env, load_motion_policy, load_policy};
+use crate::run::sequences::{
+    is_done, read_sequences, sequence_name, write_index, write_sequence, SequenceEntry,
+};
+use crate::run::zoo::{zoo_groups, zoo_policies};
+use crate::shard::Shard;
+use crate::sim::hand_model::HandModel;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+pub use crate::eval::motion::MOTION_EVAL_STEPS;
+
+/// The file in a dataset directory recording what made it.
+pub const MANIFEST_FILE: &str = "generate.json";
+
 /// Where motion targets come from.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub enum GoalSpace {
     /// Drawn uniformly from a list (the release's `motion_eval_dict_{easy,hard}`, or a file).
-    Listed(Vec<MotionTarget>),
+    Listed(#[serde(serialize_with = "listed_targets")] Vec<MotionTarget>),
     /// Displacement uniform per world axis in `[position_min, position_max]` (m), each Euler XYZ
     /// angle uniform in `[angle_min, angle_max]` (rad).
     Ranges {
@@ -63,131 +82,414 @@ impl GoalSpace {
     }
 }
 
-/// One generated sequence as its JSON and the index list it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SequenceEntry {
-    /// Sequence name (`seq_LLLL_KK`: label index, target number).
-    pub name: String,
-    /// Label index in the label file.
-    pub label: usize,
-    /// Object id.
-    pub object: u32,
-    /// Target number of the label (0..K).
-    pub target: usize,
-    /// Target displacement of the object's grasp position (m, world).
-    pub target_displacement: [f64; 3],
-    /// Target Euler XYZ rotation applied to the grasp orientation (rad).
-    pub target_rotation_euler_xyz: [f64; 3],
-    /// The object was still held at the end.
-    pub success: bool,
-    /// Position error at the end (m).
-    #[serde(deserialize_with = "crate::io::json::f64_or_nan")]
-    pub mpe_m: f64,
-    /// Geodesic orientation error at the end (rad).
-    #[serde(deserialize_with = "crate::io::json::f64_or_nan")]
-    pub geodesic_rad: f64,
-    /// The episode file (`<name>.npz`, with `<name>.graspxl.npz` beside it); `None` when a
-    /// failure was not kept.
-    pub file: Option<String>,
-}
-
-/// The name of label `label`'s target `target`.
-pub fn sequence_name(label: usize, target: usize) -> String {
-    format!("seq_{label:04}_{target:02}")
-}
-
-/// Whether sequence `name` is already in `dir` (its JSON, written last, is there).
-pub fn is_done(dir: &Path, name: &str) -> bool {
-    dir.join(format!("{name}.json")).is_file()
-}
-
-/// Writes one sequence into `dir`: unless it failed and `keep_failures` is off, the episode
-/// (`<name>.npz`) and GraspXL's layout (`<name>.graspxl.npz`); then its JSON, atomically and
-/// last, so that a sequence counts as done only when all its files are there.
-pub fn write_sequence(
-    dir: &Path,
-    label: &GraspLabel,
-    target: &MotionTarget,
-    result: &MotionResult,
-    record: &EpisodeRecord,
-    keep_failures: bool,
-) -> anyhow::Result<SequenceEntry> {
-    let name = sequence_name(result.label, result.target);
-    let keep = result.success || keep_failures;
-    if keep {
-        record.write(&dir.join(format!("{name}.npz")))?;
-        record
-            .to_graspxl()
-            .write_npz(&dir.join(format!("{name}.graspxl.npz")), &[])?;
-    }
-    let entry = SequenceEntry {
-        file: keep.then(|| format!("{name}.npz")),
-        name,
-        label: result.label,
-        object: label.object.id,
-        target: result.target,
-        target_displacement: target.displacement,
-        target_rotation_euler_xyz: target.rotation_euler_xyz,
-        success: result.success,
-        mpe_m: result.mpe_m,
-        geodesic_rad: result.geodesic_rad,
-    };
-    crate::io::write_atomic(
-        &dir.join(format!("{}.json", entry.name)),
-        (serde_json::to_string_pretty(&entry)? + "\n").as_bytes(),
-    )?;
-    Ok(entry)
-}
-
-/// Every sequence JSON in `dir`, by name.
-pub fn read_sequences(dir: &Path) -> anyhow::Result<Vec<SequenceEntry>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| anyhow::anyhow!("{}: cannot list: {e}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("seq_") && n.ends_with(".json"))
+/// A listed goal space as `[[dx, dy, dz, rx, ry, rz], …]` (m, rad) in the manifest.
+fn listed_targets<S: serde::Serializer>(list: &[MotionTarget], s: S) -> Result<S::Ok, S::Error> {
+    let rows: Vec<[f64; 6]> = list
+        .iter()
+        .map(|t| {
+            let (d, r) = (t.displacement, t.rotation_euler_xyz);
+            [d[0], d[1], d[2], r[0], r[1], r[2]]
         })
         .collect();
-    files.sort();
-    files
-        .iter()
-        .map(|p| crate::io::json::read_json(p))
-        .collect()
+    rows.serialize(s)
 }
 
-/// Writes the index of `entries` as `<stem>.json` and `<stem>.csv` in `dir`.
-pub fn write_index(dir: &Path, stem: &str, entries: &[SequenceEntry]) -> anyhow::Result<()> {
-    crate::io::write_atomic(
-        &dir.join(format!("{stem}.json")),
-        (serde_json::to_string_pretty(entries)? + "\n").as_bytes(),
-    )?;
-    let mut csv = String::from(
-        "name,label,object,target,dx_m,dy_m,dz_m,rx_rad,ry_rad,rz_rad,success,mpe_m,geodesic_rad,file\n",
-    );
-    for e in entries {
-        let d = e.target_displacement;
-        let r = e.target_rotation_euler_xyz;
-        csv += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            e.name,
-            e.label,
-            e.object,
-            e.target,
-            d[0],
-            d[1],
-            d[2],
-            r[0],
-            r[1],
-            r[2],
-            u8::from(e.success),
-            e.mpe_m,
-            e.geodesic_rad,
-            e.file.as_deref().unwrap_or("")
+/// The goal-space flags of `generate`: `targets` is `easy`, `hard`, a motion-target file, or
+/// `ranges`, which takes the four bounds (each defaulting to the training motion phase's).
+#[derive(Clone, Debug, Default)]
+pub struct GoalFlags {
+    /// `easy`, `hard`, a file, or `ranges`.
+    pub targets: String,
+    /// Lower displacement bound per world axis (m).
+    pub position_min: Option<[f64; 3]>,
+    /// Upper displacement bound per world axis (m).
+    pub position_max: Option<[f64; 3]>,
+    /// Lower bound of each Euler XYZ angle (rad).
+    pub angle_min: Option<f64>,
+    /// Upper bound of each Euler XYZ angle (rad).
+    pub angle_max: Option<f64>,
+}
+
+impl GoalFlags {
+    /// The goal space the flags name, motion-target files read from `data` by short name;
+    /// bounds are checked (finite, min ≤ max, within 2 m and 2π).
+    pub fn goal_space(&self, data: Option<&Path>) -> anyhow::Result<GoalSpace> {
+        let range_flags = self.position_min.is_some()
+            || self.position_max.is_some()
+            || self.angle_min.is_some()
+            || self.angle_max.is_some();
+        if self.targets != "ranges" {
+            anyhow::ensure!(
+                !range_flags,
+                "--position-min/max and --angle-min/max go with --targets ranges, not {}",
+                self.targets
+            );
+            let (_, list) = resolve_motion_targets(&self.targets, data)?;
+            return Ok(GoalSpace::Listed(list));
+        }
+        let d = MotionPhaseConfig::default();
+        let position_min = self.position_min.unwrap_or(d.position_min);
+        let position_max = self.position_max.unwrap_or(d.position_max);
+        let angle_min = self.angle_min.unwrap_or(d.angle_min);
+        let angle_max = self.angle_max.unwrap_or(d.angle_max);
+        let finite = position_min
+            .iter()
+            .chain(&position_max)
+            .all(|x| x.is_finite())
+            && angle_min.is_finite()
+            && angle_max.is_finite();
+        anyhow::ensure!(
+            finite,
+            "--position-min/max, --angle-min/max: expected finite numbers"
         );
+        for k in 0..3 {
+            anyhow::ensure!(
+                position_min[k] <= position_max[k] && position_max[k] - position_min[k] <= 2.0,
+                "--position-min/max: axis {k}: expected min ≤ max within 2 m, got {} and {}",
+                position_min[k],
+                position_max[k]
+            );
+        }
+        anyhow::ensure!(
+            angle_min <= angle_max && angle_max - angle_min <= 2.0 * std::f64::consts::PI,
+            "--angle-min/max: expected min ≤ max within 2π, got {angle_min} and {angle_max}"
+        );
+        Ok(GoalSpace::Ranges {
+            position_min,
+            position_max,
+            angle_min,
+            angle_max,
+        })
     }
-    crate::io::write_atomic(&dir.join(format!("{stem}.csv")), csv.as_bytes())
+}
+
+/// One `generate` run: what to generate and where.
+#[derive(Clone, Debug)]
+pub struct Generation {
+    /// A grasp policy (run or policy directory; with a learned ψ, its run) or a zoo.
+    pub policy: PathBuf,
+    /// The label file.
+    pub labels: PathBuf,
+    /// Only this object's labels.
+    pub object: Option<u32>,
+    /// Extra objects the labels may refer to.
+    pub objects: Option<PathBuf>,
+    /// The data directory (meshes).
+    pub data: Option<PathBuf>,
+    /// Where the targets come from.
+    pub goals: GoalSpace,
+    /// Targets (sequences) per label (≥ 1).
+    pub per_label: usize,
+    /// Seed of the target draws.
+    pub seed: u64,
+    /// Control steps of the motion phase.
+    pub motion_steps: usize,
+    /// Freeze the fingers by PD in the motion phase.
+    pub static_grasp: bool,
+    /// Write files only for sequences that held.
+    pub drop_failures: bool,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Sequences simulated together.
+    pub batch: usize,
+    /// Threads.
+    pub threads: usize,
+    /// One shard of the labels.
+    pub shard: Option<Shard>,
+}
+
+/// What made a dataset directory: everything that decides a sequence's content. A later run
+/// into the directory must agree (shards, batch size, threads and the number of targets per
+/// label may differ: a label's first K targets are the same for any larger K).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Manifest {
+    /// FNV-1a 64 of the policies' networks and settings, in the order they are used.
+    policy_fingerprint: String,
+    /// The label file as given (for the reader).
+    labels: PathBuf,
+    /// FNV-1a 64 of the label file's bytes.
+    labels_fingerprint: String,
+    object: Option<u32>,
+    goal_space: serde_json::Value,
+    seed: u64,
+    motion_steps: usize,
+    static_grasp: bool,
+    drop_failures: bool,
+}
+
+/// What happened, for the caller to report.
+pub enum GenerateEvent<'a> {
+    /// The plan: labels selected, targets per label, sequences already in the directory.
+    Planned {
+        /// Labels of this run (this shard's).
+        labels: usize,
+        /// Sequences still to generate.
+        todo: usize,
+        /// Sequences of this run already there.
+        present: usize,
+    },
+    /// An object of the labels has no policy in the zoo; its labels are left out.
+    NoPolicy {
+        /// Object id.
+        object: u32,
+        /// Its labels.
+        labels: usize,
+    },
+    /// Sequences generated so far in this run, of which held.
+    Generated {
+        /// Generated so far.
+        done: usize,
+        /// Of them held at the end.
+        held: usize,
+        /// The sequences still to generate when the run began.
+        todo: usize,
+    },
+    /// The index written.
+    Indexed {
+        /// The index's entries.
+        entries: &'a [SequenceEntry],
+        /// Sequences generated in this run.
+        generated: usize,
+        /// The index file.
+        index: &'a Path,
+    },
+}
+
+/// One policy's share of the work: its grasp policy, learned ψ, config and (label position,
+/// target number) sequences still to generate.
+struct Work {
+    policy: PolicySnapshot,
+    wrist: Option<PolicySnapshot>,
+    cfg: TrainConfig,
+    sequences: Vec<(usize, usize)>,
+}
+
+/// Runs `g`: plans the sequences not yet in `g.out`, checks the directory's manifest (or
+/// writes it), simulates them in batches, writes each sequence and then the index (the
+/// shard's, or the whole one); `report` hears of each stage.
+pub fn generate(g: &Generation, report: &mut dyn FnMut(GenerateEvent)) -> anyhow::Result<()> {
+    anyhow::ensure!(g.per_label >= 1, "--per-label: expected at least 1");
+    let (file_index, labels) =
+        load_label_selection(&g.labels, g.object, None, g.objects.as_deref())?;
+    let positions = g
+        .shard
+        .map_or_else(|| (0..labels.len()).collect(), |s| s.select(labels.len()));
+    let targets: Vec<Vec<MotionTarget>> = file_index
+        .iter()
+        .map(|&l| g.goals.targets_of(g.seed, l, g.per_label))
+        .collect();
+    std::fs::create_dir_all(&g.out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", g.out.display()))?;
+    let work = plan(g, &labels, &file_index, &positions, report)?;
+    check_manifest(g, &work)?;
+    let todo: usize = work.iter().map(|w| w.sequences.len()).sum();
+    report(GenerateEvent::Planned {
+        labels: positions.len(),
+        todo,
+        present: positions.len() * g.per_label - todo,
+    });
+    let model = HandModel::builtin_mano();
+    let (mut done, mut held) = (0, 0);
+    for w in &work {
+        let controller = Controller::Policy(&w.policy);
+        let freeze = g.static_grasp || w.cfg.task.motion.freeze_fingers;
+        for chunk in w.sequences.chunks(g.batch.max(1)) {
+            let part: Vec<GraspLabel> = chunk.iter().map(|&(k, _)| labels[k].clone()).collect();
+            let poses: Vec<_> = chunk
+                .iter()
+                .map(|&(k, t)| {
+                    targets[k][t]
+                        .target_pose(&labels[k].object_grasp_pose)
+                        .isometry()
+                })
+                .collect();
+            let mut venv = eval_env(
+                &model,
+                &w.cfg,
+                &part,
+                g.data.as_deref(),
+                g.threads,
+                Some(&w.policy),
+            )?;
+            let (results, records) = motion_episodes(
+                &mut venv,
+                &controller,
+                w.wrist.as_ref(),
+                &poses,
+                w.cfg.task.grasp_steps + 1,
+                g.motion_steps,
+                freeze,
+                |i| file_index[chunk[i].0],
+                |i| chunk[i].1,
+                true,
+            )?;
+            for ((r, rec), &(k, t)) in results.iter().zip(&records).zip(chunk) {
+                write_sequence(&g.out, &labels[k], &targets[k][t], r, rec, !g.drop_failures)?;
+                done += 1;
+                held += usize::from(r.success);
+            }
+            report(GenerateEvent::Generated { done, held, todo });
+        }
+    }
+    let present = read_sequences(&g.out)?;
+    let (entries, stem): (Vec<SequenceEntry>, String) = match g.shard {
+        Some(s) => {
+            let mine: Vec<String> = positions
+                .iter()
+                .flat_map(|&k| {
+                    let label = file_index[k];
+                    (0..g.per_label).map(move |t| sequence_name(label, t))
+                })
+                .collect();
+            (
+                present
+                    .into_iter()
+                    .filter(|e| mine.contains(&e.name))
+                    .collect(),
+                format!("index.shard-{}-of-{}", s.index, s.count),
+            )
+        }
+        None => (present, "index".into()),
+    };
+    write_index(&g.out, &stem, &entries)?;
+    report(GenerateEvent::Indexed {
+        entries: &entries,
+        generated: done,
+        index: &g.out.join(format!("{stem}.json")),
+    });
+    Ok(())
+}
+
+/// Refuses a directory made with other settings than `g`'s (its `generate.json`), or records
+/// `g`'s in a new one.
+fn check_manifest(g: &Generation, work: &[Work]) -> anyhow::Result<()> {
+    let mut policies = Vec::new();
+    for w in work {
+        policies.extend(serde_json::to_vec(&(&w.policy, &w.wrist, &w.cfg))?);
+    }
+    let label_bytes = std::fs::read(&g.labels)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", g.labels.display()))?;
+    let now = Manifest {
+        policy_fingerprint: fnv1a64(&policies),
+        labels: g.labels.clone(),
+        labels_fingerprint: fnv1a64(&label_bytes),
+        object: g.object,
+        goal_space: serde_json::to_value(&g.goals)?,
+        seed: g.seed,
+        motion_steps: g.motion_steps,
+        static_grasp: g.static_grasp,
+        drop_failures: g.drop_failures,
+    };
+    let path = g.out.join(MANIFEST_FILE);
+    if !path.exists() {
+        return write_json_atomic(&path, &now);
+    }
+    let was: Manifest = read_json(&path)?;
+    let differs = |name: &str, a: String, b: String| -> anyhow::Result<()> {
+        anyhow::ensure!(
+            a == b,
+            "{}: made by generate with another {name} ({a}, now {b}); generate into a new \
+             --out, or with the same settings to continue it",
+            g.out.display()
+        );
+        Ok(())
+    };
+    differs(
+        "policy (fingerprint of its networks and settings)",
+        was.policy_fingerprint,
+        now.policy_fingerprint,
+    )?;
+    differs(
+        "label file (fingerprint of its bytes)",
+        was.labels_fingerprint,
+        now.labels_fingerprint,
+    )?;
+    differs(
+        "--object",
+        format!("{:?}", was.object),
+        format!("{:?}", now.object),
+    )?;
+    differs(
+        "goal space (--targets and its bounds)",
+        was.goal_space.to_string(),
+        now.goal_space.to_string(),
+    )?;
+    differs("--seed", was.seed.to_string(), now.seed.to_string())?;
+    differs(
+        "--motion-steps",
+        was.motion_steps.to_string(),
+        now.motion_steps.to_string(),
+    )?;
+    differs(
+        "--static-grasp",
+        was.static_grasp.to_string(),
+        now.static_grasp.to_string(),
+    )?;
+    differs(
+        "--drop-failures",
+        was.drop_failures.to_string(),
+        now.drop_failures.to_string(),
+    )
+}
+
+/// The sequences still to generate, per policy: one policy for all labels, or a zoo's per
+/// object and its shared policy's (objects without a policy are reported and left out).
+fn plan(
+    g: &Generation,
+    labels: &[GraspLabel],
+    file_index: &[usize],
+    positions: &[usize],
+    report: &mut dyn FnMut(GenerateEvent),
+) -> anyhow::Result<Vec<Work>> {
+    let todo = |members: &[usize]| -> Vec<(usize, usize)> {
+        members
+            .iter()
+            .filter(|k| positions.contains(k))
+            .flat_map(|&k| (0..g.per_label).map(move |t| (k, t)))
+            .filter(|&(k, t)| !is_done(&g.out, &sequence_name(file_index[k], t)))
+            .collect()
+    };
+    let wrist_of = |dir: &Path, cfg: &TrainConfig| -> anyhow::Result<Option<PolicySnapshot>> {
+        if cfg.task.motion.controller == MotionController::Learned {
+            Ok(Some(load_motion_policy(dir)?))
+        } else {
+            Ok(None)
+        }
+    };
+    match zoo_policies(&g.policy)? {
+        Some(zoo) => {
+            let first = load_policy(zoo.first())?.1;
+            let mut work = Vec::new();
+            for group in zoo_groups(&zoo, labels, &first, &[])? {
+                let dir = group
+                    .dir
+                    .as_deref()
+                    .ok_or_else(|| anyhow::anyhow!("a zoo group without its directory"))?;
+                let policy = group
+                    .policy
+                    .ok_or_else(|| anyhow::anyhow!("{}: no policy", dir.display()))?;
+                work.push(Work {
+                    wrist: wrist_of(dir, &group.cfg)?,
+                    policy,
+                    sequences: todo(&group.members),
+                    cfg: group.cfg,
+                });
+            }
+            for (object, n) in zoo.objects_without_policy(labels) {
+                report(GenerateEvent::NoPolicy { object, labels: n });
+            }
+            Ok(work)
+        }
+        None => {
+            let (policy, cfg) = load_policy(&g.policy)?;
+            Ok(vec![Work {
+                wrist: wrist_of(&g.policy, &cfg)?,
+                policy,
+                sequences: todo(&(0..labels.len()).collect::<Vec<_>>()),
+                cfg,
+            }])
+        }
+    }
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@ pub mod metrics;
 pub mod policy;
 pub mod run_dir;
 pub mod search;
+pub mod sequences;
 pub mod table1;
 pub mod table2;
 pub mod tensorboard;
