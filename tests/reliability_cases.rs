@@ -394,6 +394,15 @@ fn bench_sizes_and_huge_shard_counts_are_bounded() {
     refused(&["bench", "sim", "--threads", "0"], &["--threads"]);
     refused(&["bench", "sim", "--steps", "0"], &["--steps"]);
     refused(&["bench", "sim", "--rounds", "0"], &["--rounds"]);
+    // One `--threads` for every command, with one range.
+    refused(
+        &["eval", "--policy", "gt-pd", "--threads", "0"],
+        &["--threads", "1 to 1024"],
+    );
+    refused(
+        &["search", "--object", "101", "--threads", "5000"],
+        &["--threads", "1 to 1024"],
+    );
     let tmp = tempfile::tempdir().unwrap();
     let json = tmp.path().join("last.json");
     dgrasp_ok([

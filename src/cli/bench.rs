@@ -1,13 +1,13 @@
 //! `dgrasp bench …`: throughput measurements.
 
-use crate::env::ACTION_DIM;
+use crate::cli::threads::Threads;
+use crate::run::bench_ppo::ppo_update_times;
 use crate::sim::config::SimConfig;
 use crate::sim::hand_model::HandModel;
 use crate::testbed::throughput::{measure_median, BenchScenario};
 use anyhow::Context;
 use clap::Subcommand;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
 
 /// The articulation `bench sim` measures, as the command line names it (the simulator's
 /// [`crate::sim::articulation::ArticulationKind`] knows nothing of the command line).
@@ -28,9 +28,8 @@ pub enum BenchCommand {
         /// Control steps per world (1 to 1,000,000).
         #[arg(long, default_value_t = 300)]
         steps: usize,
-        /// Threads for the parallel run (1 to 1,024; default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
+        #[command(flatten)]
+        threads: Threads,
         /// Repetitions of each measurement; the median is reported (1 to 1,000).
         #[arg(long, default_value_t = 3)]
         rounds: usize,
@@ -66,109 +65,6 @@ pub enum BenchCommand {
         #[arg(long)]
         torch_python: Option<PathBuf>,
     },
-}
-
-/// The PyTorch side of `bench ppo --torch-python`.
-const TORCH_PPO_SCRIPT: &str = include_str!("../../benches/ppo_update_torch.py");
-
-/// Median seconds of one PyTorch PPO update of the same shape, run by `python`.
-fn torch_ppo_median(
-    python: &Path,
-    envs: usize,
-    steps: usize,
-    obs_dim: usize,
-    rounds: usize,
-) -> anyhow::Result<f64> {
-    // Created exclusively with a random name: a file planted at a guessable path is never
-    // followed or overwritten. Removed when `file` drops.
-    let mut file = tempfile::Builder::new()
-        .prefix("dgrasp_ppo_update_torch_")
-        .suffix(".py")
-        .tempfile()
-        .context("creating the PyTorch script's temp file")?;
-    std::io::Write::write_all(&mut file, TORCH_PPO_SCRIPT.as_bytes())
-        .with_context(|| format!("writing {}", file.path().display()))?;
-    let script = file.path().to_path_buf();
-    let out = std::process::Command::new(python)
-        .arg(&script)
-        .args(["--envs", &envs.to_string(), "--steps", &steps.to_string()])
-        .args([
-            "--obs",
-            &obs_dim.to_string(),
-            "--rounds",
-            &rounds.to_string(),
-        ])
-        .output()
-        .with_context(|| format!("running {}", python.display()));
-    drop(file);
-    let out = out?;
-    anyhow::ensure!(
-        out.status.success(),
-        "{} {}: {}",
-        python.display(),
-        script.display(),
-        String::from_utf8_lossy(&out.stderr).trim_end()
-    );
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .with_context(|| format!("reading the JSON printed by {}", python.display()))?;
-    println!("pytorch: {report}");
-    report["median_s"]
-        .as_f64()
-        .context("the PyTorch report has no number `median_s`")
-}
-
-/// Time of one PPO update on a synthetic rollout of the reference's batch shape, and optionally
-/// the same update in PyTorch with the burn / PyTorch ratio.
-fn bench_ppo(
-    envs: usize,
-    steps: usize,
-    obs_dim: usize,
-    rounds: usize,
-    torch_python: Option<&Path>,
-) -> anyhow::Result<()> {
-    use crate::rl::optimizer::LearnerState;
-    use crate::rl::ppo::{update, Rollout};
-    use crate::rl::ppo_config::PpoConfig;
-    use crate::rng::Rng;
-    let cfg = PpoConfig::default();
-    let mut rng = Rng::new(1);
-    let learner = LearnerState::new(obs_dim, ACTION_DIM, &cfg, &mut rng);
-    let mut rollout = Rollout::new(envs, cfg.sampling_std(&learner));
-    let t = Instant::now();
-    for _ in 0..steps {
-        let obs: Vec<f32> = (0..envs * obs_dim).map(|_| rng.normal() as f32).collect();
-        rollout.act(&learner, &obs, &mut rng);
-        let rewards: Vec<f64> = (0..envs).map(|_| rng.normal()).collect();
-        rollout.record(&rewards, &vec![false; envs]);
-    }
-    let act_s = t.elapsed().as_secs_f64();
-    let mut times = Vec::new();
-    for _ in 0..rounds.max(1) {
-        let mut l = learner.clone();
-        let t = Instant::now();
-        update(&mut l, &rollout, &vec![0.0; envs], &cfg, &mut rng);
-        times.push(t.elapsed().as_secs_f64());
-    }
-    times.sort_by(f64::total_cmp);
-    println!(
-        "ppo update, {envs} envs × {steps} steps ({} transitions, obs {obs_dim}), {} epochs × {} minibatches: median {:.3} s (min {:.3}, max {:.3}); acting {:.1} µs per env step",
-        envs * steps,
-        cfg.epochs,
-        cfg.minibatches,
-        times[times.len() / 2],
-        times[0],
-        times[times.len() - 1],
-        act_s / (envs * steps) as f64 * 1e6
-    );
-    if let Some(python) = torch_python {
-        let burn_s = times[times.len() / 2];
-        let torch_s = torch_ppo_median(python, envs, steps, obs_dim, rounds)?;
-        println!(
-            "burn {burn_s:.3} s / PyTorch {torch_s:.3} s = {:.2}× (same machine, same run)",
-            burn_s / torch_s
-        );
-    }
-    Ok(())
 }
 
 /// `config` with the `--set sim.KEY=VALUE` overrides applied and validated.
@@ -214,17 +110,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 envs.saturating_mul(*steps) as f64 * 279.0 * 4.0 * 1e-9
             );
         }
-        BenchCommand::Sim {
-            steps,
-            threads,
-            rounds,
-            ..
-        } => {
+        BenchCommand::Sim { steps, rounds, .. } => {
             within("--steps", *steps, 1, 1_000_000)?;
             within("--rounds", *rounds, 1, 1000)?;
-            if let Some(t) = threads {
-                within("--threads", *t, 1, 1024)?;
-            }
         }
     }
     match cmd {
@@ -233,13 +121,30 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             steps,
             rounds,
             torch_python,
-        } => bench_ppo(
-            envs,
-            steps,
-            crate::env::features::FEATURE_DIM,
-            rounds,
-            torch_python.as_deref(),
-        ),
+        } => {
+            let b = ppo_update_times(envs, steps, rounds, torch_python.as_deref())?;
+            println!(
+                "ppo update, {envs} envs × {steps} steps ({} transitions, obs {}), {} epochs × {} minibatches: median {:.3} s (min {:.3}, max {:.3}); acting {:.1} µs per env step",
+                envs * steps,
+                b.obs_dim,
+                b.epochs,
+                b.minibatches,
+                b.median_s,
+                b.min_s,
+                b.max_s,
+                b.act_us_per_step
+            );
+            if let Some(t) = &b.torch {
+                println!("pytorch: {}", t.report);
+                println!(
+                    "burn {:.3} s / PyTorch {:.3} s = {:.2}× (same machine, same run)",
+                    b.median_s,
+                    t.median_s,
+                    b.median_s / t.median_s
+                );
+            }
+            Ok(())
+        }
         BenchCommand::Sim {
             steps,
             threads,
@@ -255,7 +160,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 SimModel::Reference => SimConfig::reference(),
             };
             let config = sim_config_with(defaults, &sets)?;
-            let all = crate::cli::threads_or_all(threads);
+            let all = threads.count()?;
             let mut report = serde_json::Map::new();
             println!(
                 "simulator: {:?} articulation, dt {} s × {} substeps, {} solver iteration(s), {} PGS pass(es)",

@@ -8,12 +8,10 @@
 
 use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
+use crate::cli::threads::Threads;
 use crate::data::episode::EpisodeRecord;
-use crate::eval::grasp_test::{GraspTestResult, GraspTestTotals};
-use crate::eval::motion::{MotionTotals, MOTION_EVAL_STEPS};
-use crate::eval::report::{EvalReport, GraspReport};
 use crate::run::evaluate::{stability_test, EvalInputs, StabilityRequest};
-use crate::run::evaluate_motion::{motion_evaluation, MotionRequest};
+use crate::run::evaluate_motion::{motion_evaluation, MotionRequest, MOTION_EVAL_STEPS};
 use crate::shard::{Shard, ShardOrder};
 use std::path::{Path, PathBuf};
 
@@ -34,9 +32,8 @@ pub struct EvalArgs {
     /// Write the results as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: Threads,
     /// Record every episode into this directory: for the grasp task `episode_NNNN.npz` per
     /// label plus GraspXL's layout; for motion `episode_NNNN_target_TTT.npz`.
     #[arg(long)]
@@ -134,7 +131,7 @@ pub fn rollout(a: RolloutArgs) -> anyhow::Result<()> {
         },
         label: Some(a.label),
         json: None,
-        threads: Some(1),
+        threads: Threads::one(),
         record: Some(a.record),
         task: Task::Grasp,
         targets: "easy".into(),
@@ -172,7 +169,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         label: a.label,
         objects: a.source.objects.clone(),
         sets: a.sets.clone(),
-        threads: crate::cli::threads_or_all(a.threads),
+        threads: a.threads.count()?,
         batch: a.batch,
         shard,
     };
@@ -201,11 +198,12 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         write_records(dir, &records)?;
     }
     if let Some(png) = &a.contact_sheet {
-        write_contact_sheet(png, &report.per_label, &records, data.as_deref())?;
+        write_contact_sheet(png, report.first_held(), &records, data.as_deref())?;
     }
-    print_table(&report);
+    print!("{}", report.table());
     if let Some(path) = &a.json {
-        write_report(path, EvalReport::Grasp(report))?;
+        report.write(path)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(())
 }
@@ -225,15 +223,15 @@ fn write_records(dir: &Path, records: &[EpisodeRecord]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Renders the contact sheet of the first label that held (in label order) to `png`; says so
-/// when none held.
+/// Renders the contact sheet of the first label that held (`held`: its index and object) to
+/// `png`; says so when none held.
 fn write_contact_sheet(
     png: &Path,
-    results: &[GraspTestResult],
+    held: Option<(usize, u32)>,
     records: &[EpisodeRecord],
     data: Option<&Path>,
 ) -> anyhow::Result<()> {
-    let Some(held) = results.iter().find(|r| r.success) else {
+    let Some((label, object)) = held else {
         eprintln!(
             "no label held: no contact sheet written to {}",
             png.display()
@@ -242,17 +240,15 @@ fn write_contact_sheet(
     };
     let record = records
         .iter()
-        .find(|r| r.label == held.label)
-        .expect("every evaluated label is recorded");
+        .find(|r| r.label == label)
+        .ok_or_else(|| anyhow::anyhow!("label {label} held but was not recorded"))?;
     let sheet = crate::view::render::episode_contact_sheet(record, data)?;
     if let Some(dir) = png.parent().filter(|d| !d.as_os_str().is_empty()) {
         create_dir(dir)?;
     }
     sheet.write_png(png)?;
     eprintln!(
-        "contact sheet of label {} (object {}, held) written to {}",
-        held.label,
-        held.object,
+        "contact sheet of label {label} (object {object}, held) written to {}",
         png.display()
     );
     Ok(())
@@ -262,13 +258,6 @@ fn write_contact_sheet(
 fn create_dir(dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)
         .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))
-}
-
-/// Writes a report as pretty JSON, atomically (a re-run shard replaces its part whole).
-fn write_report(path: &Path, report: EvalReport) -> anyhow::Result<()> {
-    report.write(path)?;
-    eprintln!("wrote {}", path.display());
-    Ok(())
 }
 
 /// `eval --task motion`: runs [`motion_evaluation`], writes the records, prints the table.
@@ -303,49 +292,10 @@ fn run_motion(a: &EvalArgs, inputs: EvalInputs) -> anyhow::Result<()> {
             Ok(())
         },
     )?;
-    println!(
-        "{:>8} {:>9} {:>9} {:>9} {:>14}",
-        "object", "episodes", "success", "MPE m", "geodesic rad"
-    );
-    let row = |name: &str, t: &MotionTotals| {
-        println!(
-            "{name:>8} {:>9} {:>9.3} {:>9.4} {:>14.4}",
-            t.n_episodes, t.success, t.mpe_m, t.geodesic_rad
-        )
-    };
-    for (id, t) in &report.per_object {
-        row(&id.to_string(), t);
-    }
-    row("total", &report.total);
+    print!("{}", report.table());
     if let Some(path) = &a.json {
-        write_report(path, EvalReport::Motion(report))?;
+        report.write(path)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(())
-}
-
-/// The per-object table of a stability-test report.
-fn print_table(r: &GraspReport) {
-    println!(
-        "{:>8} {:>7} {:>9} {:>18} {:>14} {:>11} {:>10}",
-        "object", "labels", "success", "SimDist mm (std)", "contact ratio", "penetr cm3", "vol cm3"
-    );
-    let row = |name: String, t: &GraspTestTotals| {
-        println!(
-            "{name:>8} {:>7} {:>9.3} {:>10.2} ({:>5.2}) {:>14.3} {:>11.2} {:>10.2}",
-            t.n_labels,
-            t.success,
-            t.sim_dist_mm,
-            t.sim_dist_std_mm,
-            t.contact_ratio,
-            t.interpenetration_cm3,
-            t.intersection_volume_cm3
-        )
-    };
-    for (id, t) in &r.per_object {
-        row(id.to_string(), t);
-    }
-    for (id, n) in &r.objects_without_policy {
-        println!("{id:>8} {n:>7} {:>9}", "no policy");
-    }
-    row("total".into(), &r.total);
 }

@@ -5,7 +5,9 @@
 
 use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
-use crate::run::generate::{generate, GenerateEvent, Generation, GoalFlags, MOTION_EVAL_STEPS};
+use crate::cli::threads::Threads;
+use crate::run::evaluate_motion::MOTION_EVAL_STEPS;
+use crate::run::generate::{generate, GenerateEvent, Generation, GoalFlags};
 use crate::run::sequences::SequenceEntry;
 use crate::shard::{Shard, ShardOrder};
 use std::path::{Path, PathBuf};
@@ -68,9 +70,8 @@ pub struct GenerateArgs {
     /// Sequences simulated together.
     #[arg(long, default_value_t = 32)]
     batch: usize,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: Threads,
     /// Generate one shard of the labels: `I/N` or `slurm`; the shard's index is
     /// `index.shard-I-of-N.{json,csv}` (a later unsharded run skips everything and writes the
     /// whole `index.{json,csv}`).
@@ -112,7 +113,7 @@ pub fn run(a: GenerateArgs) -> anyhow::Result<()> {
         drop_failures: a.drop_failures,
         out: a.out.clone(),
         batch: a.batch,
-        threads: crate::cli::threads_or_all(a.threads),
+        threads: a.threads.count()?,
         shard,
     };
     let mut progress = None;

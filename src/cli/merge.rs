@@ -1,7 +1,7 @@
 //! `dgrasp merge`: combines the JSON parts of a sharded evaluation (`eval --shard I/N --json`)
-//! into the report of the unsharded run ([`crate::eval::report::merge`]).
+//! into the report of the unsharded run ([`crate::run::evaluate::merge_parts`]).
 
-use crate::eval::report::{merge, EvalReport};
+use crate::run::evaluate::merge_parts;
 use std::path::PathBuf;
 
 /// Arguments of `dgrasp merge`.
@@ -17,25 +17,11 @@ pub struct MergeArgs {
 
 /// Runs `dgrasp merge`.
 pub fn run(a: MergeArgs) -> anyhow::Result<()> {
-    let parts = a
-        .parts
-        .iter()
-        .map(|p| Ok((p.clone(), EvalReport::read(p)?)))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let merged = merge(&parts)?;
-    merged.write(&a.json)?;
-    let (n, success) = match &merged {
-        EvalReport::Grasp(r) => (r.total.n_labels, r.total.success),
-        EvalReport::Motion(r) => (r.total.n_episodes, r.total.success),
-    };
+    let merged = merge_parts(&a.parts, &a.json)?;
+    let (n, success, unit) = merged.summary();
     println!(
-        "merged {} parts: {n} {}, success {success:.3}",
-        parts.len(),
-        if matches!(merged, EvalReport::Grasp(_)) {
-            "labels"
-        } else {
-            "episodes"
-        }
+        "merged {} parts: {n} {unit}, success {success:.3}",
+        a.parts.len()
     );
     eprintln!("wrote {}", a.json.display());
     Ok(())

@@ -14,6 +14,7 @@ mod progress;
 mod report;
 mod search;
 mod synth_labels;
+mod threads;
 mod train_grasp;
 mod view;
 
@@ -107,9 +108,4 @@ pub fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-/// The thread count asked for, or all cores.
-fn threads_or_all(threads: Option<usize>) -> usize {
-    threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }

@@ -2,6 +2,7 @@
 //! (the policy, the settings, the metrics up to it, a README saying how it was made; with
 //! `--keep-checkpoint` the full checkpoint to resume from), named or chosen by the stability test (`--best`).
 
+use crate::cli::threads::Threads;
 use crate::run::best_checkpoint::{best, score_checkpoints, write_scores_csv};
 use crate::run::entry_readme::write_entry_readme;
 use crate::run::run_dir::pick_checkpoint;
@@ -32,9 +33,8 @@ pub struct PickCheckpointArgs {
     /// or ../shared/data).
     #[arg(long)]
     data: Option<PathBuf>,
-    /// Threads for the evaluations (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: Threads,
     /// Also keep the full checkpoint (optimiser state and generators, about three times the
     /// networks) so that `train-grasp --resume OUT` continues the run bit for bit; without it
     /// OUT holds the networks only, which is what eval, generate and `train-grasp --from OUT`
@@ -58,7 +58,7 @@ pub fn run(a: PickCheckpointArgs) -> anyhow::Result<()> {
                 crate::run::labels::label_file(Some(t), data.as_deref())
             })
             .transpose()?;
-        let threads = crate::cli::threads_or_all(a.threads);
+        let threads = a.threads.count()?;
         let scores = score_checkpoints(&a.checkpoint, test.as_deref(), threads, &mut |i, n| {
             eprintln!("checkpoint {}/{n}", i + 1)
         })?;

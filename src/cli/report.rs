@@ -2,6 +2,7 @@
 //! ([`crate::run::table1`], [`crate::run::table2`]), printed as Markdown beside the paper's
 //! figures, per-object rows in the JSON.
 
+use crate::cli::threads::Threads;
 use crate::run::table1::{markdown, table1, Method, Table1Request, Table1Row, Table1Source};
 use crate::run::table2;
 use std::path::{Path, PathBuf};
@@ -30,9 +31,8 @@ pub enum ReportCommand {
         /// Write the rows (per-object figures included) as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
-        /// Threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
+        #[command(flatten)]
+        threads: Threads,
     },
     /// Table 2 (generalisation to unseen objects) for the baselines: the paper's six held-out
     /// sets of three DexYCB objects, each object over its MC training and test labels, averaged
@@ -47,9 +47,8 @@ pub enum ReportCommand {
         /// Write the rows (per-set and per-object figures included) as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
-        /// Threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
+        #[command(flatten)]
+        threads: Threads,
     },
 }
 
@@ -71,17 +70,13 @@ pub fn run(cmd: ReportCommand) -> anyhow::Result<()> {
                 methods,
                 zoo_root,
                 object,
-                threads: crate::cli::threads_or_all(threads),
+                threads: threads.count()?,
             };
             let rows = measure(&req)?;
             print!("{}", markdown(&rows));
             write_json(
                 json.as_deref(),
-                serde_json::json!({
-                    "protocol": crate::eval::grasp_test::PROTOCOL,
-                    "object": object,
-                    "rows": rows,
-                }),
+                crate::run::table1::report_json(object, &rows)?,
             )
         }
         ReportCommand::Table2 {
@@ -101,21 +96,14 @@ pub fn run(cmd: ReportCommand) -> anyhow::Result<()> {
                 methods,
                 zoo_root: PathBuf::new(),
                 object: None,
-                threads: crate::cli::threads_or_all(threads),
+                threads: threads.count()?,
             };
             let rows: Vec<table2::Table2Row> = measure(&req)?
                 .iter()
                 .filter_map(table2::generalisation)
                 .collect();
             print!("{}", table2::markdown(&rows));
-            write_json(
-                json.as_deref(),
-                serde_json::json!({
-                    "protocol": crate::eval::grasp_test::PROTOCOL,
-                    "held_out_sets": table2::HELD_OUT_SETS,
-                    "rows": rows,
-                }),
-            )
+            write_json(json.as_deref(), table2::report_json(&rows)?)
         }
     }
 }

@@ -3,6 +3,7 @@
 //! scored by the stability test, then run on the test labels ([`crate::run::search`]).
 
 use crate::cli::label_source::LabelSource;
+use crate::cli::threads::Threads;
 use crate::run::search::{search, SearchRequest};
 use std::path::PathBuf;
 
@@ -29,11 +30,10 @@ pub struct SearchArgs {
     /// Seed of the search's samples.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: Threads,
     /// Override a setting of the default config, e.g. `--set task.expert_approach_fingers=flat`
-    /// (the search's approach fingers) or `--set sim.contact.frequency_hz=40`.
+    /// (the search's approach fingers) or `--set sim.contact.natural_frequency=40`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
     /// Write the report (every label's best controller, the per-object one, the scores) here.
@@ -62,7 +62,7 @@ pub fn run(a: SearchArgs) -> anyhow::Result<()> {
         objects: a.source.objects.clone(),
         object,
         sets: a.sets,
-        threads: super::threads_or_all(a.threads),
+        threads: a.threads.count()?,
         seed: a.seed,
         population: a.population,
         elite: a.elite,

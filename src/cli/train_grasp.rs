@@ -4,6 +4,7 @@
 
 use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
+use crate::cli::threads::Threads;
 use crate::run::config::TrainConfig;
 use crate::run::labels::load_labels;
 use crate::run::metrics::IterationMetrics;
@@ -26,9 +27,8 @@ pub struct TrainGraspArgs {
     /// Environments per label (overrides the config).
     #[arg(long)]
     envs_per_label: Option<usize>,
-    /// Threads for the environments (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: Threads,
     /// Random seed (overrides the config).
     #[arg(long)]
     seed: Option<u64>,
@@ -188,7 +188,7 @@ fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result
         return train_shard(&args, spec, command, preset);
     }
     let p = prepare(&args, preset)?;
-    let threads = crate::cli::threads_or_all(args.threads);
+    let threads = args.threads.count()?;
     train_run(&p.dir, p.lock, p.cfg, &p.inputs, threads, p.start, command)
 }
 
@@ -234,7 +234,7 @@ fn train_shard(
                 .join(", ")
         }
     );
-    let threads = crate::cli::threads_or_all(args.threads);
+    let threads = args.threads.count()?;
     for run in runs {
         let inputs = RunInputs::new(
             Some(&labels),

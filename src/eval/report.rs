@@ -181,6 +181,81 @@ impl MotionReport {
     }
 }
 
+impl GraspReport {
+    /// The per-object table `eval` prints: labels, success, SimDist (mm, with its spread),
+    /// contact ratio, interpenetration (cm³, surface voxels) and intersection volume (cm³).
+    pub fn table(&self) -> String {
+        let mut out = format!(
+            "{:>8} {:>7} {:>9} {:>18} {:>14} {:>11} {:>10}\n",
+            "object",
+            "labels",
+            "success",
+            "SimDist mm (std)",
+            "contact ratio",
+            "penetr cm3",
+            "vol cm3"
+        );
+        let row = |name: String, t: &GraspTestTotals| {
+            format!(
+                "{name:>8} {:>7} {:>9.3} {:>10.2} ({:>5.2}) {:>14.3} {:>11.2} {:>10.2}\n",
+                t.n_labels,
+                t.success,
+                t.sim_dist_mm,
+                t.sim_dist_std_mm,
+                t.contact_ratio,
+                t.interpenetration_cm3,
+                t.intersection_volume_cm3
+            )
+        };
+        for (id, t) in &self.per_object {
+            out += &row(id.to_string(), t);
+        }
+        for (id, n) in &self.objects_without_policy {
+            out += &format!("{id:>8} {n:>7} {:>9}\n", "no policy");
+        }
+        out + &row("total".into(), &self.total)
+    }
+
+    /// The first label that held, in label order: its index in the file and its object.
+    pub fn first_held(&self) -> Option<(usize, u32)> {
+        self.per_label
+            .iter()
+            .find(|r| r.success)
+            .map(|r| (r.label, r.object))
+    }
+
+    /// Writes the report as `eval --json` does.
+    pub fn write(self, path: &Path) -> anyhow::Result<()> {
+        EvalReport::Grasp(self).write(path)
+    }
+}
+
+impl MotionReport {
+    /// The per-object table `eval --task motion` prints: episodes, success, MPE (m), geodesic
+    /// error (rad).
+    pub fn table(&self) -> String {
+        let mut out = format!(
+            "{:>8} {:>9} {:>9} {:>9} {:>14}\n",
+            "object", "episodes", "success", "MPE m", "geodesic rad"
+        );
+        let row = |name: &str, t: &MotionTotals| {
+            format!(
+                "{name:>8} {:>9} {:>9.3} {:>9.4} {:>14.4}\n",
+                t.n_episodes, t.success, t.mpe_m, t.geodesic_rad
+            )
+        };
+        for (id, t) in &self.per_object {
+            out += &row(&id.to_string(), t);
+        }
+        out + &row("total", &self.total)
+    }
+
+    /// Writes the report as `eval --json` does.
+    pub fn write(self, path: &Path) -> anyhow::Result<()> {
+        EvalReport::Motion(self).write(path)
+    }
+}
+
 /// A report of either task, as `dgrasp eval --json` wrote it.
 #[derive(Clone, Debug)]
 pub enum EvalReport {
@@ -224,6 +299,14 @@ impl EvalReport {
             Self::Motion(r) => serde_json::to_string_pretty(r)?,
         };
         crate::io::write_atomic(path, (text + "\n").as_bytes())
+    }
+
+    /// Its size and success: `(labels or episodes, success, "labels" or "episodes")`.
+    pub fn summary(&self) -> (usize, f64, &'static str) {
+        match self {
+            Self::Grasp(r) => (r.total.n_labels, r.total.success, "labels"),
+            Self::Motion(r) => (r.total.n_episodes, r.total.success, "episodes"),
+        }
     }
 
     fn shard(&self) -> Option<&ShardPart> {

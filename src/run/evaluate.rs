@@ -8,7 +8,7 @@ use crate::data::mesh::object_spec;
 use crate::eval::grasp_test::{GraspTestResult, StabilityProtocol, PROTOCOL};
 use crate::eval::interpenetration::{HandSolids, HandVolumeSource, InterpenetrationProbe};
 use crate::eval::label_ik::{correct_label, LabelIkConfig, LabelIkOutcome};
-use crate::eval::report::{GraspReport, ReportSource, ShardPart};
+use crate::eval::report::{EvalReport, GraspReport, ReportSource, ShardPart};
 use crate::eval::runner::{grasp_stability, Controller, GT_PD_SETTLE_STEPS};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
@@ -397,4 +397,16 @@ fn correct_labels(
         after * 1e3
     );
     Ok(corrected.into_iter().map(|c| c.0).collect())
+}
+/// `dgrasp merge`: reads the parts of a sharded evaluation (`eval --shard I/N --json`, in any
+/// order), merges them into the unsharded run's report ([`crate::eval::report::merge`]) and
+/// writes it to `out`.
+pub fn merge_parts(parts: &[PathBuf], out: &Path) -> anyhow::Result<EvalReport> {
+    let parts = parts
+        .iter()
+        .map(|p| Ok((p.clone(), EvalReport::read(p)?)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let merged = crate::eval::report::merge(&parts)?;
+    merged.write(out)?;
+    Ok(merged)
 }

@@ -8,6 +8,7 @@ use crate::data::episode::EpisodeRecord;
 use crate::data::labels::GraspLabel;
 use crate::data::motion_targets::MotionTarget;
 use crate::env::config::MotionController;
+pub use crate::eval::motion::MOTION_EVAL_STEPS;
 use crate::eval::motion::{motion_episodes, MotionResult, MotionTotals};
 use crate::eval::report::{MotionReport, ReportSource};
 use crate::eval::runner::Controller;

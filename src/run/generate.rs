@@ -26,8 +26,6 @@ use crate::sim::hand_model::HandModel;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-pub use crate::eval::motion::MOTION_EVAL_STEPS;
-
 /// The file in a dataset directory recording what made it.
 pub const MANIFEST_FILE: &str = "generate.json";
 

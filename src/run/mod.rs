@@ -3,6 +3,7 @@
 //! run directories ([`run_dir`]), the choice of their checkpoints ([`best_checkpoint`]) and the README of a picked one ([`entry_readme`]), evaluations ([`evaluate`]) and the paper's Table 1 ([`table1`]), the training loop ([`train`]) and what it logs ([`metrics`],
 //! [`tensorboard`]), zoos of per-object runs ([`zoo`]) and generated motion datasets ([`generate`]). The `cli` commands parse arguments into these and print what they return.
 
+pub mod bench_ppo;
 pub mod best_checkpoint;
 pub mod config;
 pub mod entry_readme;

@@ -5,7 +5,7 @@
 
 use crate::data::labels::GraspLabel;
 use crate::env::vec_env::VecEnv;
-use crate::io::json::read_json;
+use crate::io::json::{read_json, write_json_atomic};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::run::config::{mesh_collision, TrainConfig};
 use crate::sim::hand_model::HandModel;
@@ -146,6 +146,41 @@ pub fn eval_env(
         );
     }
     Ok(venv)
+}
+
+/// What [`import_released_policy`] imported.
+#[derive(Clone, Copy, Debug)]
+pub struct Imported {
+    /// Parameters of the networks and σ.
+    pub parameters: usize,
+    /// Mean action σ (units of the action scale).
+    pub mean_std: f32,
+}
+
+/// Imports a released raisimGymTorch checkpoint (`full_<iteration>.pt`) into the new or empty
+/// directory `out` as a policy directory: the networks and σ as they are (`policy.json`), this
+/// project's default settings (the reference's configuration) as its `config.json`.
+pub fn import_released_policy(checkpoint: &Path, out: &Path) -> anyhow::Result<Imported> {
+    let holds = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
+    anyhow::ensure!(
+        !holds,
+        "{}: already holds files; import into a new or empty directory",
+        out.display()
+    );
+    let policy = crate::rl::torch_import::import_raisim_gym_policy(
+        checkpoint,
+        crate::env::features::FEATURE_DIM,
+        crate::env::ACTION_DIM,
+    )?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", out.display()))?;
+    write_json_atomic(&out.join("policy.json"), &policy)?;
+    write_json_atomic(&out.join("config.json"), &TrainConfig::default())?;
+    let std = &policy.params[policy.layout.std_offset..];
+    Ok(Imported {
+        parameters: policy.params.len(),
+        mean_std: std.iter().sum::<f32>() / std.len().max(1) as f32,
+    })
 }
 
 #[cfg(test)]

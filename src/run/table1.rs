@@ -215,6 +215,15 @@ fn split_figures(
     })
 }
 
+/// The JSON of `report table1 --json`: the protocol, the object filter and the rows.
+pub fn report_json(object: Option<u32>, rows: &[Table1Row]) -> anyhow::Result<serde_json::Value> {
+    Ok(serde_json::json!({
+        "protocol": crate::eval::grasp_test::PROTOCOL,
+        "object": object,
+        "rows": serde_json::to_value(rows)?,
+    }))
+}
+
 /// The rows as a Markdown table: success, SimDist (std) and interpenetration (the paper's
 /// surface-voxel cm³) train / test, beside the paper's success.
 pub fn markdown(rows: &[Table1Row]) -> String {

@@ -153,6 +153,15 @@ pub fn generalisation(row: &Table1Row) -> Option<Table2Row> {
     })
 }
 
+/// The JSON of `report table2 --json`: the protocol, the held-out sets and the rows.
+pub fn report_json(rows: &[Table2Row]) -> anyhow::Result<serde_json::Value> {
+    Ok(serde_json::json!({
+        "protocol": crate::eval::grasp_test::PROTOCOL,
+        "held_out_sets": HELD_OUT_SETS,
+        "rows": serde_json::to_value(rows)?,
+    }))
+}
+
 /// The rows as a Markdown table beside the paper's figures.
 pub fn markdown(rows: &[Table2Row]) -> String {
     let mut out = String::from(
