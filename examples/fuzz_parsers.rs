@@ -1,4 +1,4 @@
-//! Fuzzes dgrasp's parsers of untrusted input (`dgrasp::testbed::fuzz`) with mutations of a
+//! Fuzzes dgrasp's parsers of untrusted input (`dgrasp::run::fuzz`) with mutations of a
 //! corpus of real files and prints one JSON line per parser; panicking inputs are written to
 //! `--findings DIR`. Run it under a memory limit so that an allocation bomb ends as an error:
 //!
@@ -9,7 +9,7 @@
 //! release's small files (see `corpus`).
 
 use clap::Parser as _;
-use dgrasp::testbed::fuzz::{fuzz, Parser};
+use dgrasp::run::fuzz::{fuzz, Parser};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Parser, Debug)]

@@ -3,7 +3,7 @@
 //! run is `examples/fuzz_parsers.rs`; its figures are in `docs/RESULTS.md`.
 
 mod common;
-use dgrasp::testbed::fuzz::{fuzz, Parser};
+use dgrasp::run::fuzz::{fuzz, Parser};
 use std::path::PathBuf;
 
 /// Inputs per parser in this short run.
