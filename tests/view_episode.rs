@@ -9,35 +9,19 @@ use std::path::Path;
 mod cli_run;
 use cli_run::dgrasp_ok as dgrasp;
 
-/// Decodes the RGB pixels of a PNG written by the project (one IDAT stream, filter 0 rows).
+/// Decodes the RGB pixels of a PNG written by the project.
 fn decode_png(bytes: &[u8]) -> (usize, usize, Vec<[u8; 3]>) {
-    use std::io::Read;
-    let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap()) as usize;
-    let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap()) as usize;
-    let mut at = 8;
-    let mut idat = Vec::new();
-    while at < bytes.len() {
-        let len = u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
-        if &bytes[at + 4..at + 8] == b"IDAT" {
-            idat.extend_from_slice(&bytes[at + 8..at + 8 + len]);
-        }
-        at += 12 + len;
-    }
-    let mut raw = Vec::new();
-    flate2::read::ZlibDecoder::new(&idat[..])
-        .read_to_end(&mut raw)
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes))
+        .read_info()
         .unwrap();
-    assert_eq!(raw.len(), h * (1 + 3 * w));
-    let px = raw
-        .chunks(1 + 3 * w)
-        .flat_map(|row| {
-            row[1..]
-                .chunks(3)
-                .map(|p| [p[0], p[1], p[2]])
-                .collect::<Vec<_>>()
-        })
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    let px = buf[..info.buffer_size()]
+        .chunks(3)
+        .map(|p| [p[0], p[1], p[2]])
         .collect();
-    (w, h, px)
+    (info.width as usize, info.height as usize, px)
 }
 
 /// Pixels that are `base` shaded by some factor (hue match within a few levels).

@@ -1,5 +1,8 @@
 //! Progress reporting for long commands: a redrawn bar with ETA on a terminal, plain log lines
 //! otherwise (so logs of background runs stay readable).
+//!
+//! Hand-written on purpose: `indicatif` hides its bar when stderr is not a terminal, where these
+//! lines are the log of a background or Slurm run, and would add five crates for 50 lines.
 
 use std::io::IsTerminal;
 use std::time::Instant;

@@ -2,14 +2,15 @@
 //! (RFC 4648, standard alphabet, padded). Exact, and 5.33 characters a value where JSON numbers
 //! take about 12: a 111,463-parameter policy is 0.59 MB instead of 1.31 MB.
 //!
+//! The base64 is the `base64` crate's; this file is the serde glue.
+//!
 //! Use as `#[serde(with = "crate::io::packed_f32")]` on a `Vec<f32>` field. Reading accepts the
 //! packed string or a plain array of numbers (every file written before packing existed).
 
+use base64::Engine;
 use serde::de::{self, SeqAccess, Visitor};
 use serde::{Deserializer, Serializer};
 use std::fmt;
-
-const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
 
 /// Serialises `values` as the base64 string of their little-endian bytes.
 pub fn serialize<S: Serializer>(values: &[f32], serializer: S) -> Result<S::Ok, S::Error> {
@@ -56,59 +57,14 @@ impl<'de> Visitor<'de> for PackedOrNumbers {
 
 /// Base64 (standard alphabet, padded) of `bytes`.
 pub fn encode(bytes: &[u8]) -> String {
-    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            *chunk.get(1).unwrap_or(&0),
-            *chunk.get(2).unwrap_or(&0),
-        ];
-        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
-        for k in 0..4 {
-            if k <= chunk.len() {
-                out.push(ALPHABET[(n >> (18 - 6 * k) & 63) as usize] as char);
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
+    base64::engine::general_purpose::STANDARD.encode(bytes)
 }
 
-/// The bytes of a padded base64 string; the error names the first offending character.
+/// The bytes of a padded base64 string; the error names what is wrong and where.
 pub fn decode(text: &str) -> Result<Vec<u8>, String> {
-    let t = text.as_bytes();
-    if !t.len().is_multiple_of(4) {
-        return Err(format!(
-            "packed f32 values: base64 length {} is not a multiple of 4",
-            t.len()
-        ));
-    }
-    let mut out = Vec::with_capacity(t.len() / 4 * 3);
-    for (q, quad) in t.chunks(4).enumerate() {
-        let last = q + 1 == t.len() / 4;
-        let pad = quad.iter().rev().take_while(|&&c| c == b'=').count();
-        if pad > 2 || (pad > 0 && !last) {
-            return Err(format!(
-                "packed f32 values: misplaced '=' in base64 at character {}",
-                q * 4 + 4 - pad
-            ));
-        }
-        let mut n = 0u32;
-        for (k, &c) in quad[..4 - pad].iter().enumerate() {
-            let v = ALPHABET.iter().position(|&a| a == c).ok_or_else(|| {
-                format!(
-                    "packed f32 values: '{}' at character {} is not base64",
-                    c as char,
-                    q * 4 + k
-                )
-            })?;
-            n |= (v as u32) << (18 - 6 * k);
-        }
-        let bytes = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
-        out.extend_from_slice(&bytes[..3 - pad]);
-    }
-    Ok(out)
+    base64::engine::general_purpose::STANDARD
+        .decode(text)
+        .map_err(|e| format!("packed f32 values: not base64 ({e})"))
 }
 
 #[cfg(test)]
@@ -133,9 +89,10 @@ mod tests {
 
     #[test]
     fn bad_base64_is_refused_with_its_position() {
-        assert!(decode("Zm9").unwrap_err().contains("multiple of 4"));
-        assert!(decode("Zm*v").unwrap_err().contains("'*' at character 2"));
-        assert!(decode("Zg==Zm9v").unwrap_err().contains("misplaced '='"));
+        let err = |t: &str| decode(t).unwrap_err();
+        assert!(err("Zm9").contains("not base64"), "{}", err("Zm9"));
+        assert!(err("Zm*v").contains("offset 2"), "{}", err("Zm*v"));
+        assert!(err("Zg==Zm9v").contains("not base64"));
     }
 
     #[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]

@@ -1,5 +1,7 @@
 //! A 3 × 5 pixel font (digits, lower-case letters, a few signs; upper case drawn as lower case)
 //! for labels on plots and contact sheets.
+//!
+//! Hand-written on purpose: text without any font file or system font (see `plot.rs`).
 
 use crate::view::png::Image;
 

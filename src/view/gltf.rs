@@ -1,6 +1,9 @@
 //! An episode scene as an animated glTF 2.0 binary (`.glb`): one node per part with its mesh
 //! (flat-shaded, non-indexed triangles) and colour, and one animation with a translation and a
 //! rotation channel per moving part, sampled at the control steps (linear interpolation).
+//!
+//! Hand-written on purpose: `gltf-json` would only type the few JSON entries built here with
+//! serde_json, while the GLB container and the packed buffers are ours either way.
 
 use crate::view::scene::EpisodeScene;
 use serde_json::{json, Value};

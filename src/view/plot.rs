@@ -1,6 +1,9 @@
 //! Training curves as one PNG: a grid of line charts (value against iteration, seconds or
 //! steps), each with its title, its value range and, when it compares several runs, a legend,
 //! drawn with the built-in font.
+//!
+//! Hand-written on purpose: `plotters` draws text only through a TrueType font from the system
+//! or a file, which a headless cluster node may not have; these charts need none.
 
 use crate::view::font::{draw_text, text_width};
 use crate::view::png::Image;

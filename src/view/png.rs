@@ -1,6 +1,6 @@
-//! A minimal PNG encoder: 8-bit RGB, no interlacing, zlib-compressed scanlines (filter 0).
+//! An RGB image in memory (what the renderer and the plots draw into) and its PNG encoding by
+//! the `png` crate.
 
-use std::io::Write;
 use std::path::Path;
 
 /// An RGB image, rows top to bottom.
@@ -47,21 +47,18 @@ impl Image {
         }
     }
 
-    /// The PNG file bytes.
+    /// The PNG file bytes (8-bit RGB, the `png` crate's encoder).
     pub fn encode_png(&self) -> Vec<u8> {
-        let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
-        let mut ihdr = Vec::new();
-        ihdr.extend((self.width as u32).to_be_bytes());
-        ihdr.extend((self.height as u32).to_be_bytes());
-        ihdr.extend([8, 2, 0, 0, 0]);
-        chunk(&mut out, b"IHDR", &ihdr);
-        let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
-        for row in self.rgb.chunks(3 * self.width) {
-            z.write_all(&[0]).expect("in-memory write");
-            z.write_all(row).expect("in-memory write");
-        }
-        chunk(&mut out, b"IDAT", &z.finish().expect("in-memory write"));
-        chunk(&mut out, b"IEND", &[]);
+        let mut out = Vec::new();
+        let mut encoder = png::Encoder::new(&mut out, self.width as u32, self.height as u32);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        // An in-memory image whose buffer matches its size: the encoder cannot fail on it.
+        let mut writer = encoder.write_header().expect("in-memory PNG header");
+        writer
+            .write_image_data(&self.rgb)
+            .expect("in-memory PNG data of the image's own size");
+        writer.finish().expect("in-memory PNG end");
         out
     }
 
@@ -71,52 +68,23 @@ impl Image {
     }
 }
 
-fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
-    out.extend((data.len() as u32).to_be_bytes());
-    out.extend(kind);
-    out.extend(data);
-    let mut crc = crc32fast::Hasher::new();
-    crc.update(kind);
-    crc.update(data);
-    out.extend(crc.finalize().to_be_bytes());
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::io::Read;
 
     #[test]
-    fn png_has_valid_chunks_and_decompresses_to_the_pixels() {
+    fn png_decodes_to_the_pixels() {
         let mut img = Image::new(3, 2, [10, 20, 30]);
         img.set(1, 1, [255, 0, 0]);
         let png = img.encode_png();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-        // Walk the chunks, checking every CRC.
-        let mut at = 8;
-        let mut idat = Vec::new();
-        let mut kinds = Vec::new();
-        while at < png.len() {
-            let len = u32::from_be_bytes(png[at..at + 4].try_into().unwrap()) as usize;
-            let kind = &png[at + 4..at + 8];
-            let data = &png[at + 8..at + 8 + len];
-            let crc = u32::from_be_bytes(png[at + 8 + len..at + 12 + len].try_into().unwrap());
-            let mut h = crc32fast::Hasher::new();
-            h.update(kind);
-            h.update(data);
-            assert_eq!(h.finalize(), crc);
-            if kind == b"IDAT" {
-                idat.extend_from_slice(data);
-            }
-            kinds.push(String::from_utf8(kind.to_vec()).unwrap());
-            at += 12 + len;
-        }
-        assert_eq!(kinds, ["IHDR", "IDAT", "IEND"]);
-        let mut raw = Vec::new();
-        flate2::read::ZlibDecoder::new(&idat[..])
-            .read_to_end(&mut raw)
+        let mut reader = png::Decoder::new(std::io::Cursor::new(png))
+            .read_info()
             .unwrap();
-        assert_eq!(raw.len(), 2 * (1 + 9));
-        assert_eq!(&raw[10..20], &[0, 10, 20, 30, 255, 0, 0, 10, 20, 30]);
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (3, 2));
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        assert_eq!(&buf[..info.buffer_size()], &img.rgb[..]);
     }
 }

@@ -1,4 +1,7 @@
 //! A small software rasteriser: perspective camera, z-buffered flat-shaded triangles, no GPU.
+//!
+//! Hand-written on purpose: the crates that rasterise 3D scenes need a GPU or a windowing
+//! system, which the headless machines this runs on lack.
 
 use crate::view::png::Image;
 use nalgebra::{Isometry3, Matrix4, Point3, Vector3};
