@@ -6,6 +6,8 @@
 //! glTF of episodes and runs; [`run`] configs, run directories and policy loading; [`shard`]
 //! the split of work items over processes (job arrays); [`cli`] the subcommands.
 
+#![warn(missing_docs)]
+
 pub mod cli;
 pub mod data;
 pub mod env;

@@ -38,16 +38,37 @@ pub struct Inertial {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Shape {
-    /// Box with full side lengths (m).
-    Box { size: [f64; 3] },
-    /// Capsule along the local z axis: `length` of the cylindrical part and `radius` (m).
-    Capsule { radius: f64, length: f64 },
-    /// Cylinder along the local z axis (m).
-    Cylinder { radius: f64, length: f64 },
-    /// Sphere (m).
-    Sphere { radius: f64 },
-    /// Triangle mesh file, relative to the description file's folder, with a per-axis scale.
-    Mesh { file: String, scale: [f64; 3] },
+    /// Box.
+    Box {
+        /// Full side lengths (m).
+        size: [f64; 3],
+    },
+    /// Capsule along the local z axis.
+    Capsule {
+        /// Radius (m).
+        radius: f64,
+        /// Length of the cylindrical part (m).
+        length: f64,
+    },
+    /// Cylinder along the local z axis.
+    Cylinder {
+        /// Radius (m).
+        radius: f64,
+        /// Full length (m).
+        length: f64,
+    },
+    /// Sphere.
+    Sphere {
+        /// Radius (m).
+        radius: f64,
+    },
+    /// Triangle mesh file.
+    Mesh {
+        /// Path relative to the description file's folder.
+        file: String,
+        /// Per-axis scale.
+        scale: [f64; 3],
+    },
 }
 
 /// One collision shape of a link.

@@ -16,10 +16,18 @@ pub enum ObjectInertia {
 /// Collision geometry of an object, in the object frame.
 #[derive(Clone)]
 pub enum ObjectGeometry {
-    /// Box with full side lengths (m).
-    Box { size: [f64; 3] },
-    /// Cylinder along the object's z axis (RaiSim's convention): radius and full height (m).
-    Cylinder { radius: f64, height: f64 },
+    /// Box.
+    Box {
+        /// Full side lengths (m).
+        size: [f64; 3],
+    },
+    /// Cylinder along the object's z axis (RaiSim's convention).
+    Cylinder {
+        /// Radius (m).
+        radius: f64,
+        /// Full height (m).
+        height: f64,
+    },
     /// A prepared shape (convex hull, convex decomposition or triangle mesh of a mesh), object
     /// frame.
     Shape(SharedShape),
