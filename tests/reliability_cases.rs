@@ -430,3 +430,34 @@ fn bench_sizes_and_huge_shard_counts_are_bounded() {
         "the last of 2⁶⁴ − 1 shards holds the last label"
     );
 }
+
+/// A success figure says how long it held: the report states the seconds its score covers, the
+/// reference's 3.84 s by default and a fraction of a second when `task.trail_steps` shrinks the
+/// test (a schedule the paper's figures are not comparable with).
+#[test]
+fn the_report_states_the_seconds_of_hold_it_scores() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seconds = |sets: &[&str]| -> (f64, String) {
+        let json = tmp.path().join("r.json");
+        let mut args = vec!["eval", "--policy", "gt-pd", "--object", "101"];
+        args.extend_from_slice(sets);
+        args.extend(["--json", json.to_str().unwrap()]);
+        let o = dgrasp(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        (
+            r["scored_seconds"].as_f64().unwrap(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+        )
+    };
+    let (default, table) = seconds(&[]);
+    assert!((default - 133.0 * 13.0 * 0.00222).abs() < 1e-9, "{default}");
+    assert!(
+        table.contains("133 observations after the table is lowered: 3.84 s"),
+        "{table}"
+    );
+    let (short, table) = seconds(&["--set", "task.trail_steps=4"]);
+    assert!((short - 2.0 * 13.0 * 0.00222).abs() < 1e-9, "{short}");
+    assert!(table.contains(": 0.06 s of hold"), "{table}");
+}

@@ -57,6 +57,13 @@ impl StabilityProtocol {
         })
     }
 
+    /// Observations the score reads: the window, or every observation of the test when they
+    /// run out first. The reference's own schedule is the second case: 133 observations of a
+    /// window of 173 (`runner.py:179, 312, 330-334`), so its "5 s" hold scores 3.84 s.
+    pub fn scored_observations(&self) -> usize {
+        self.window.min(self.test_steps.saturating_sub(1))
+    }
+
     /// The same test window after a GT+PD settle of `settle_steps` instead of a grasp phase.
     pub fn with_grasp_steps(self, settle_steps: usize) -> Self {
         Self {

@@ -71,6 +71,15 @@ pub struct GraspReport {
     pub protocol: String,
     /// Its schedule.
     pub schedule: StabilityProtocol,
+    /// Seconds of hold the score covers after the table is lowered: the scored observations
+    /// ([`StabilityProtocol::scored_observations`]) × the control step; 3.84 s under the
+    /// reference's schedule. A success figure means "held this long" (NaN in reports written
+    /// before it was recorded).
+    #[serde(
+        default = "not_recorded",
+        deserialize_with = "crate::io::json::f64_or_nan"
+    )]
+    pub scored_seconds: f64,
     /// The simulator settings the episodes ran with (the policy's, with any `--set`).
     pub sim: SimConfig,
     /// The label file, as given.
@@ -110,6 +119,7 @@ impl GraspReport {
         }
         Self {
             protocol: protocol.into(),
+            scored_seconds: schedule.scored_observations() as f64 * sim.control_dt(),
             schedule,
             sim,
             labels: labels.display().to_string(),
@@ -129,6 +139,11 @@ impl GraspReport {
             per_label: results,
         }
     }
+}
+
+/// A figure a report written before it existed does not hold.
+fn not_recorded() -> f64 {
+    f64::NAN
 }
 
 /// The motion report (`eval --task motion --json`).
@@ -213,7 +228,12 @@ impl GraspReport {
         for (id, n) in &self.objects_without_policy {
             out += &format!("{id:>8} {n:>7} {:>9}\n", "no policy");
         }
-        out + &row("total".into(), &self.total)
+        out += &row("total".into(), &self.total);
+        out + &format!(
+            "held = no slip in {} observations after the table is lowered: {:.2} s of hold\n",
+            self.schedule.scored_observations(),
+            self.scored_seconds
+        )
     }
 
     /// The first label that held, in label order: its index in the file and its object.

@@ -248,13 +248,15 @@ pub fn stability_test(
     let probe = interpenetration_probe(req, &model, &labels)?;
     let protocol = subject.protocol()?;
     eprintln!(
-        "eval ({PROTOCOL}): {} labels of {}, {} {} then test {} steps (window {})",
+        "eval ({PROTOCOL}): {} labels of {}, {} {} then test {} steps (window {}, scoring {} observations = {:.2} s of hold)",
         labels.len(),
         inputs.labels.display(),
         subject.name(),
         protocol.grasp_steps,
         protocol.test_steps,
-        protocol.window
+        protocol.window,
+        protocol.scored_observations(),
+        protocol.scored_observations() as f64 * subject.cfg.sim.control_dt()
     );
     let groups = subject.groups(&labels, &inputs.sets())?;
     let mut results = Vec::new();
