@@ -215,7 +215,7 @@ mod tests {
         ]
         .map(String::from)
         .to_vec();
-        let text = entry_readme(&EntryFacts {
+        let facts = EntryFacts {
             out: Path::new("z/e"),
             run: Path::new("runs/x"),
             iteration: 5,
@@ -225,7 +225,8 @@ mod tests {
             scores: Some(&scores),
             pick_command: &pick,
             kept_checkpoint: true,
-        });
+        };
+        let text = entry_readme(&facts);
         assert!(text
             .starts_with("# Grasp policy: 003_cracker_box (object 2) on `dexycb_train_labels`\n"));
         assert!(text.contains("Checkpoint 5 of the run `runs/x` (0.07 M environment steps)"));
@@ -238,14 +239,8 @@ mod tests {
         assert!(text.contains("    dgrasp train-grasp --resume z/e --iterations N\n"));
         let light = entry_readme(&EntryFacts {
             kept_checkpoint: false,
-            out: Path::new("z/e"),
-            run: Path::new("runs/x"),
-            iteration: 5,
-            env_steps: 75_000,
-            inputs: &inputs,
-            labels: "dexycb_train_labels",
             scores: None,
-            pick_command: &pick,
+            ..facts
         });
         assert!(light.contains(
             "    dgrasp train-grasp --from z/e --labels dexycb_train_labels --object 2 --out NEW\n"
