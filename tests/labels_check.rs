@@ -206,6 +206,8 @@ fn eval_and_train_refuse_a_label_that_labels_check_refuses() {
     for (field, col, value, expected) in [
         ("obj_w_stacked", 0, -0.2, "object mass"),
         ("final_obj_pos", 2, f64::NAN, "object grasp pose"),
+        // The object 1 km above the hand: the wrist out of a hand's reach.
+        ("final_obj_pos", 2, 1000.55, "a hand's reach"),
     ] {
         let mut f = clean_arrays(2, 101.0, 1.0);
         let a = f.arrays.get_mut(field).unwrap();
@@ -241,6 +243,20 @@ fn eval_and_train_refuse_a_label_that_labels_check_refuses() {
             assert!(
                 err.contains("row 1") && err.contains(expected),
                 "{args:?} {field}: {err}"
+            );
+        }
+        // `labels check` refuses the same row (the reach through the loader's own validator).
+        let r = check_label_file(&p, None, &HandModel::builtin_mano(), &Catalogue::builtin());
+        let row_1: Vec<_> = r.findings.iter().filter(|f| f.row == Some(1)).collect();
+        assert!(
+            !r.passed() && !row_1.is_empty(),
+            "labels check, {field}: {:#?}",
+            r.findings
+        );
+        if expected == "a hand's reach" {
+            assert!(
+                row_1.iter().any(|f| f.message.contains(expected)),
+                "{row_1:#?}"
             );
         }
         assert!(

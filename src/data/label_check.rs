@@ -206,6 +206,18 @@ pub fn check_label_file(
             return report;
         }
     };
+    // The loader's own validator (what eval and train-grasp refuse), beyond the row checks:
+    // e.g. a wrist out of reach of its object.
+    for (row, l) in set.labels.iter().enumerate() {
+        if let Err((field, message)) = l.check_simulable() {
+            report
+                .findings
+                .push(error(&file, Some(row), field, message));
+        }
+    }
+    if !report.passed() {
+        return report;
+    }
     summarise(&set, schema, data_dir, hand, &mut report);
     report
 }

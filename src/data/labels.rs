@@ -81,10 +81,21 @@ pub struct GraspLabel {
     pub origin: Option<String>,
 }
 
+/// Farthest the wrist may lie from the object's position at the label's grasp pose (m): a
+/// hand's reach (the release's labels: at most 0.232 m).
+pub const MAX_GRASP_REACH_M: f64 = 0.5;
+
+/// Farthest the wrist may start from the object's initial position (m; the release's labels:
+/// at most 0.302 m).
+pub const MAX_APPROACH_DISTANCE_M: f64 = 1.0;
+
 impl GraspLabel {
-    /// Whether the simulator can take this label: finite coordinates and poses, a quaternion
-    /// that normalises, a mass of 1 g to 100 kg and non-negative finite primitive
-    /// sizes. The error names the field and says what was expected.
+    /// Whether the simulator can take this label, and a grasp can come of it: finite
+    /// coordinates and poses, a quaternion that normalises, a mass of 1 g to 100 kg,
+    /// non-negative finite primitive sizes, the wrist within [`MAX_GRASP_REACH_M`] of the object
+    /// at the grasp pose and within [`MAX_APPROACH_DISTANCE_M`] of it at the start. The error
+    /// names the field and says what was expected. `labels check`, `eval` and `train-grasp` all
+    /// apply it.
     pub fn check_simulable(&self) -> Result<(), (&'static str, String)> {
         let finite = |field: &'static str, v: &[f64]| match v.iter().position(|x| !x.is_finite()) {
             Some(i) => Err((
@@ -123,6 +134,32 @@ impl GraspLabel {
             .find(|d| !(d.is_finite() && **d >= 0.0 && **d <= 10.0))
         {
             return Err(("object dims", format!("{d} m: expected 0 to 10")));
+        }
+        let distance = |wrist: &[f64], object: &[f64; 3]| {
+            (0..3)
+                .map(|k| (wrist[k] - object[k]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let reach = distance(&self.grasp_qpos, &self.object_grasp_pose.position);
+        if reach > MAX_GRASP_REACH_M {
+            return Err((
+                "grasp configuration (final_qpos)",
+                format!(
+                    "the wrist is {reach:.3} m from the object at the grasp pose: expected at \
+                     most {MAX_GRASP_REACH_M} m (a hand's reach)"
+                ),
+            ));
+        }
+        let start = distance(&self.initial_qpos, &self.object_initial_pose.position);
+        if start > MAX_APPROACH_DISTANCE_M {
+            return Err((
+                "initial configuration",
+                format!(
+                    "the wrist starts {start:.3} m from the object: expected at most \
+                     {MAX_APPROACH_DISTANCE_M} m"
+                ),
+            ));
         }
         Ok(())
     }
