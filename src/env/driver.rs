@@ -26,14 +26,13 @@ pub trait Agent {
 
 /// Runs one episode in every environment of `venv`: resets them from `start` (environment i
 /// with kind `episode(i)`; all kinds of one call must have the same length), then steps them
-/// through the episode's schedule with `agent`'s actions. Returns the last step's outcome
-/// (`None` for an episode of no steps), whose observations bootstrap a learner's values.
+/// through the episode's schedule with `agent`'s actions (which see each step's outcome).
 pub fn run_episodes(
     venv: &mut VecEnv,
     start: Start,
     episode: impl Fn(usize) -> Episode + Sync,
     agent: &mut impl Agent,
-) -> Result<Option<VecStep>, SimError> {
+) -> Result<(), SimError> {
     let initial = venv.reset(start, episode)?;
     agent.started(venv);
     let mut last: Option<VecStep> = None;
@@ -44,7 +43,7 @@ pub fn run_episodes(
         agent.stepped(venv, &outcome, k);
         last = Some(outcome);
     }
-    Ok(last)
+    Ok(())
 }
 
 /// In the motion phase (the step of index `k` of `venv`'s schedule), the wrist actions of

@@ -11,7 +11,7 @@ use crate::data::motion_targets::MotionTarget;
 use crate::env::config::{MotionController, MotionPhaseConfig};
 use crate::eval::motion::motion_episodes;
 use crate::eval::runner::Controller;
-use crate::io::json::{fnv1a64, read_json, write_json_atomic};
+use crate::io::json::{file_fingerprint, fnv1a64, read_json, write_json_atomic};
 use crate::rl::checkpoint::PolicySnapshot;
 use crate::rng::Rng;
 use crate::run::config::TrainConfig;
@@ -365,12 +365,10 @@ fn check_manifest(g: &Generation, work: &[Work]) -> anyhow::Result<()> {
     for w in work {
         policies.extend(serde_json::to_vec(&(&w.policy, &w.wrist, &w.cfg))?);
     }
-    let label_bytes = std::fs::read(&g.labels)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", g.labels.display()))?;
     let now = Manifest {
         policy_fingerprint: fnv1a64(&policies),
         labels: g.labels.clone(),
-        labels_fingerprint: fnv1a64(&label_bytes),
+        labels_fingerprint: file_fingerprint(&g.labels)?,
         object: g.object,
         goal_space: serde_json::to_value(&g.goals)?,
         seed: g.seed,
@@ -383,51 +381,53 @@ fn check_manifest(g: &Generation, work: &[Work]) -> anyhow::Result<()> {
         return write_json_atomic(&path, &now);
     }
     let was: Manifest = read_json(&path)?;
-    let differs = |name: &str, a: String, b: String| -> anyhow::Result<()> {
+    let fields = [
+        (
+            "policy (fingerprint of its networks and settings)",
+            was.policy_fingerprint,
+            now.policy_fingerprint,
+        ),
+        (
+            "label file (fingerprint of its bytes)",
+            was.labels_fingerprint,
+            now.labels_fingerprint,
+        ),
+        (
+            "--object",
+            format!("{:?}", was.object),
+            format!("{:?}", now.object),
+        ),
+        (
+            "goal space (--targets and its bounds)",
+            was.goal_space.to_string(),
+            now.goal_space.to_string(),
+        ),
+        ("--seed", was.seed.to_string(), now.seed.to_string()),
+        (
+            "--motion-steps",
+            was.motion_steps.to_string(),
+            now.motion_steps.to_string(),
+        ),
+        (
+            "--static-grasp",
+            was.static_grasp.to_string(),
+            now.static_grasp.to_string(),
+        ),
+        (
+            "--drop-failures",
+            was.drop_failures.to_string(),
+            now.drop_failures.to_string(),
+        ),
+    ];
+    for (name, a, b) in fields {
         anyhow::ensure!(
             a == b,
             "{}: made by generate with another {name} ({a}, now {b}); generate into a new \
              --out, or with the same settings to continue it",
             g.out.display()
         );
-        Ok(())
-    };
-    differs(
-        "policy (fingerprint of its networks and settings)",
-        was.policy_fingerprint,
-        now.policy_fingerprint,
-    )?;
-    differs(
-        "label file (fingerprint of its bytes)",
-        was.labels_fingerprint,
-        now.labels_fingerprint,
-    )?;
-    differs(
-        "--object",
-        format!("{:?}", was.object),
-        format!("{:?}", now.object),
-    )?;
-    differs(
-        "goal space (--targets and its bounds)",
-        was.goal_space.to_string(),
-        now.goal_space.to_string(),
-    )?;
-    differs("--seed", was.seed.to_string(), now.seed.to_string())?;
-    differs(
-        "--motion-steps",
-        was.motion_steps.to_string(),
-        now.motion_steps.to_string(),
-    )?;
-    differs(
-        "--static-grasp",
-        was.static_grasp.to_string(),
-        now.static_grasp.to_string(),
-    )?;
-    differs(
-        "--drop-failures",
-        was.drop_failures.to_string(),
-        now.drop_failures.to_string(),
-    )
+    }
+    Ok(())
 }
 
 /// The sequences still to generate, per policy: one policy for all labels, or a zoo's per
