@@ -14,6 +14,7 @@ pub mod env;
 pub mod eval;
 pub mod io;
 pub mod rl;
+pub mod memory;
 pub mod rng;
 pub mod run;
 pub mod shard;

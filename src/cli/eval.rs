@@ -47,14 +47,14 @@ pub struct EvalArgs {
     #[arg(long, default_value = "easy")]
     targets: String,
     /// Motion targets per label: label k of the evaluated list gets targets k·N … k·N+N−1
-    /// (modulo the number of targets).
-    #[arg(long, default_value_t = 1)]
+    /// (modulo the number of targets; 1 to 100,000).
+    #[arg(long, default_value_t = 1, value_parser = crate::cli::count_in(1, 100000))]
     targets_per_label: usize,
     /// Control steps of the motion phase. The default is the reference's: `runner_motion.py`
     /// (christsa/dgrasp, `env/envs/dgrasp/`) runs 60 + 135 + 50 steps and switches to ψ when
     /// `step > 60`, i.e. 61 grasp steps and 184 ψ steps. The paper's own length is not stated in
-    /// the release; this is our reading of its code.
-    #[arg(long, default_value_t = MOTION_EVAL_STEPS)]
+    /// the release; this is our reading of its code (1 to 100,000).
+    #[arg(long, default_value_t = MOTION_EVAL_STEPS, value_parser = crate::cli::count_in(1, 100000))]
     motion_steps: usize,
     /// Motion: freeze the fingers by PD at their pose at the end of the grasp phase ("static
     /// grasp" row of table 3) instead of letting the policy act. A policy trained with
@@ -66,11 +66,11 @@ pub struct EvalArgs {
     /// collision shapes.
     #[arg(long)]
     hand_meshes: Option<PathBuf>,
-    /// Sampling spacing of the interpenetration metric (mm).
+    /// Sampling spacing of the interpenetration metric (mm; 0.25 to 20).
     #[arg(long, default_value_t = 1.0)]
     penetration_resolution_mm: f64,
-    /// Labels simulated together per batch (the progress bar advances per batch).
-    #[arg(long, default_value_t = 32)]
+    /// Labels simulated together per batch (the progress bar advances per batch; 1 to 4,096).
+    #[arg(long, default_value_t = 32, value_parser = crate::cli::count_in(1, 4096))]
     batch: usize,
     /// Override a setting of the config: the default one for `gt-pd`/`gt-ik`, the policy's own
     /// (`config.json`) for a trained policy, e.g. `--set sim.substeps=6` (the JSON records the

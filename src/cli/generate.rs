@@ -26,7 +26,8 @@ pub struct GenerateArgs {
     /// `--position-min/max` and `--angle-min/max`).
     #[arg(long, default_value = "ranges")]
     targets: String,
-    /// `ranges`: lower displacement bound per world axis (m), `x,y,z`.
+    /// `ranges`: lower displacement bound per world axis (m), `x,y,z` (each at most the upper
+    /// bound, both within ±2 m).
     #[arg(
         long,
         value_delimiter = ',',
@@ -34,7 +35,7 @@ pub struct GenerateArgs {
         allow_negative_numbers = true
     )]
     position_min: Option<Vec<f64>>,
-    /// `ranges`: upper displacement bound per world axis (m), `x,y,z`.
+    /// `ranges`: upper displacement bound per world axis (m), `x,y,z` (within ±2 m).
     #[arg(
         long,
         value_delimiter = ',',
@@ -42,20 +43,20 @@ pub struct GenerateArgs {
         allow_negative_numbers = true
     )]
     position_max: Option<Vec<f64>>,
-    /// `ranges`: lower bound of each Euler XYZ angle (rad).
+    /// `ranges`: lower bound of each Euler XYZ angle (rad; at most the upper bound, within ±2π).
     #[arg(long, allow_negative_numbers = true)]
     angle_min: Option<f64>,
-    /// `ranges`: upper bound of each Euler XYZ angle (rad).
+    /// `ranges`: upper bound of each Euler XYZ angle (rad; within ±2π).
     #[arg(long, allow_negative_numbers = true)]
     angle_max: Option<f64>,
-    /// Targets (sequences) per label.
-    #[arg(long, default_value_t = 1)]
+    /// Targets (sequences) per label (1 to 100,000).
+    #[arg(long, default_value_t = 1, value_parser = crate::cli::count_in(1, 100000))]
     per_label: usize,
     /// Seed of the target draws (a label's targets depend only on it and the label).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Control steps of the motion phase (the reference's evaluation length by default).
-    #[arg(long, default_value_t = MOTION_EVAL_STEPS)]
+    /// Control steps of the motion phase (the reference's evaluation length by default; 1 to 100,000).
+    #[arg(long, default_value_t = MOTION_EVAL_STEPS, value_parser = crate::cli::count_in(1, 100000))]
     motion_steps: usize,
     /// Freeze the fingers by PD in the motion phase ("static grasp").
     #[arg(long)]
@@ -67,8 +68,8 @@ pub struct GenerateArgs {
     /// Output directory (existing sequences in it are skipped).
     #[arg(long)]
     out: PathBuf,
-    /// Sequences simulated together.
-    #[arg(long, default_value_t = 32)]
+    /// Sequences simulated together (1 to 4,096).
+    #[arg(long, default_value_t = 32, value_parser = crate::cli::count_in(1, 4096))]
     batch: usize,
     #[command(flatten)]
     threads: Threads,

@@ -21,6 +21,12 @@ mod view;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// The parser of a count flag: whole numbers from `lo` to `hi` (clap's error names the flag and
+/// the range when another is given; the flag's help states the same range).
+fn count_in(lo: u64, hi: u64) -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::<usize>::new().range(lo..=hi)
+}
+
 /// dgrasp: dynamic grasp synthesis with a rapier simulation of the MANO hand.
 #[derive(Parser, Debug)]
 #[command(name = "dgrasp", version, about, long_about = None)]

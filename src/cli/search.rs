@@ -15,17 +15,17 @@ pub struct SearchArgs {
     /// Test label file (path or short name) the fitted controllers are also run on.
     #[arg(long)]
     test_labels: Option<PathBuf>,
-    /// Candidates per generation (per label in the per-label search).
-    #[arg(long, default_value_t = 16)]
+    /// Candidates per generation (per label in the per-label search; 2 to 10,000).
+    #[arg(long, default_value_t = 16, value_parser = crate::cli::count_in(2, 10000))]
     population: usize,
-    /// Candidates the search's mean and spread are refitted to.
-    #[arg(long, default_value_t = 4)]
+    /// Candidates the search's mean and spread are refitted to (1 to `--population`).
+    #[arg(long, default_value_t = 4, value_parser = crate::cli::count_in(1, 10000))]
     elite: usize,
-    /// Generations of each label's own search (stops once every label holds).
-    #[arg(long, default_value_t = 6)]
+    /// Generations of each label's own search (stops once every label holds; 0 to 10,000).
+    #[arg(long, default_value_t = 6, value_parser = crate::cli::count_in(0, 10000))]
     label_generations: usize,
-    /// Generations of the one controller for all the object's training labels (0: none).
-    #[arg(long, default_value_t = 6)]
+    /// Generations of the one controller for all the object's training labels (0: none; 0 to 10,000).
+    #[arg(long, default_value_t = 6, value_parser = crate::cli::count_in(0, 10000))]
     object_generations: usize,
     /// Seed of the search's samples.
     #[arg(long, default_value_t = 1)]

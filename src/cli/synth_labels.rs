@@ -14,8 +14,8 @@ pub struct SynthLabelsArgs {
     /// Catalogue ids of primitive objects (box/cylinder), comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = [101u32, 102, 103])]
     objects: Vec<u32>,
-    /// Accepted grasps per object.
-    #[arg(long, default_value_t = 8)]
+    /// Accepted grasps per object (1 to 10,000).
+    #[arg(long, default_value_t = 8, value_parser = crate::cli::count_in(1, 10000))]
     grasps_per_object: usize,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
@@ -23,8 +23,8 @@ pub struct SynthLabelsArgs {
     /// A JSON file of extra objects (primitives) to synthesise for.
     #[arg(long)]
     object_file: Option<PathBuf>,
-    /// Attempts per object before giving up.
-    #[arg(long, default_value_t = 2000)]
+    /// Attempts per object before giving up (1 to 10,000,000).
+    #[arg(long, default_value_t = 2000, value_parser = crate::cli::count_in(1, 10000000))]
     max_attempts: usize,
 }
 

@@ -21,11 +21,11 @@ use std::path::{Path, PathBuf};
 pub struct TrainGraspArgs {
     #[command(flatten)]
     source: LabelSource,
-    /// PPO iterations (overrides the config).
-    #[arg(long)]
+    /// PPO iterations (overrides the config; 0 to 10,000,000).
+    #[arg(long, value_parser = crate::cli::count_in(0, 10000000))]
     iterations: Option<usize>,
-    /// Environments per label (overrides the config).
-    #[arg(long)]
+    /// Environments per label (overrides the config; 1 to 10,000; labels × environments must fit in memory).
+    #[arg(long, value_parser = crate::cli::count_in(1, 10000))]
     envs_per_label: Option<usize>,
     #[command(flatten)]
     threads: Threads,

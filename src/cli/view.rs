@@ -69,42 +69,31 @@ pub struct RenderArgs {
     /// Output directory for the PNG frames and the contact sheet.
     #[arg(long)]
     out: PathBuf,
-    /// Render every N-th frame as its own PNG (0: only the contact sheet).
-    #[arg(long, default_value_t = 15)]
+    /// Render every N-th frame as its own PNG (0 to 100,000; 0: only the contact sheet).
+    #[arg(long, default_value_t = 15, value_parser = crate::cli::count_in(0, 100000))]
     every: usize,
-    /// Frames on the contact sheet.
-    #[arg(long, default_value_t = 6)]
+    /// Frames on the contact sheet (1 to 64).
+    #[arg(long, default_value_t = 6, value_parser = crate::cli::count_in(1, 64))]
     sheet_frames: usize,
-    /// Frame width and height (pixels).
-    #[arg(long, default_value_t = 480)]
+    /// Frame width (pixels, 16 to 8,192).
+    #[arg(long, default_value_t = 480, value_parser = crate::cli::count_in(16, 8192))]
     width: usize,
-    /// Frame height (pixels).
-    #[arg(long, default_value_t = 360)]
+    /// Frame height (pixels, 16 to 8,192).
+    #[arg(long, default_value_t = 360, value_parser = crate::cli::count_in(16, 8192))]
     height: usize,
-    /// Camera distance from the object's mean position (m).
+    /// Camera distance from the object's mean position (m, above 0 and at most 100).
     #[arg(long, default_value_t = 0.55)]
     distance: f64,
-    /// Camera azimuth about world z, from +x (degrees).
+    /// Camera azimuth about world z, from +x (degrees; any finite angle).
     #[arg(long, default_value_t = -60.0)]
     azimuth_deg: f64,
-    /// Camera elevation above the horizontal (degrees).
+    /// Camera elevation above the horizontal (degrees; any finite angle).
     #[arg(long, default_value_t = 30.0)]
     elevation_deg: f64,
 }
 
 /// Runs `dgrasp render`.
 pub fn render(a: RenderArgs) -> anyhow::Result<()> {
-    for (flag, v) in [("--width", a.width), ("--height", a.height)] {
-        anyhow::ensure!(
-            (16..=8192).contains(&v),
-            "{flag}: expected 16 to 8192 pixels, got {v}"
-        );
-    }
-    anyhow::ensure!(
-        (1..=64).contains(&a.sheet_frames),
-        "--sheet-frames: expected 1 to 64, got {}",
-        a.sheet_frames
-    );
     anyhow::ensure!(
         a.distance > 0.0 && a.distance <= 100.0,
         "--distance: expected a positive distance up to 100 m, got {}",
@@ -220,7 +209,7 @@ const PLOTTED: &[(&str, &str)] = &[
 
 /// Reads `metrics.csv` into named columns.
 pub fn read_metrics(path: &Path) -> anyhow::Result<Vec<(String, Vec<f64>)>> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
         .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<String> = lines

@@ -122,6 +122,28 @@ impl EpisodeRecord {
             let a = f.get_shaped(name, n, w)?;
             Ok((0..n).map(|i| a.row(i).to_vec()).collect())
         };
+        // A recorded episode is finite throughout: a NaN pose would be drawn or exported as
+        // garbage (and a NaN triangle scans the whole canvas).
+        for name in [
+            "object_pose",
+            "base_pose",
+            "qpos",
+            "keypoints",
+            "contacts",
+            "impulses",
+            "phase",
+            "target_keypoints_object",
+            "label",
+        ] {
+            let a = f.get(name)?;
+            if let Some(i) = a.data.iter().position(|v| !v.is_finite()) {
+                return Err(ArrayError {
+                    file: f.file.clone(),
+                    field: name.into(),
+                    message: format!("value {i} is {}: expected finite numbers", a.data[i]),
+                });
+            }
+        }
         let obj = rows("object_pose", 7)?;
         let base = f.get_shaped("base_pose", 7, 1)?;
         let label = f.get_shaped("label", 2, 1)?;
@@ -132,6 +154,16 @@ impl EpisodeRecord {
                 field: "control_dt".into(),
                 message: format!("expected a positive control step (s), got {control_dt}"),
             });
+        }
+        for (k, what) in ["label index", "object id"].iter().enumerate() {
+            let v = label.data[k];
+            if !(v >= 0.0 && v.fract() == 0.0 && v <= f64::from(u32::MAX)) {
+                return Err(ArrayError {
+                    file: f.file.clone(),
+                    field: "label".into(),
+                    message: format!("{what} {v}: expected a whole number ≥ 0"),
+                });
+            }
         }
         Ok(Self {
             label: label.data[0] as usize,

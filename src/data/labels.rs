@@ -151,6 +151,28 @@ impl GraspLabel {
                 ),
             ));
         }
+        for (field, points, origin) in [
+            (
+                "keypoints (final_ee)",
+                &self.keypoints_world,
+                self.object_grasp_pose.position,
+            ),
+            ("keypoints in the object frame (final_ee_rel)", &self.keypoints_object, [0.0; 3]),
+        ] {
+            for (k, p) in points.iter().enumerate() {
+                finite(field, p)?;
+                let d = distance(p, &origin);
+                if d > MAX_GRASP_REACH_M {
+                    return Err((
+                        field,
+                        format!(
+                            "keypoint {k} is {d:.3} m from the object: expected at most \
+                             {MAX_GRASP_REACH_M} m (a hand's reach)"
+                        ),
+                    ));
+                }
+            }
+        }
         let start = distance(&self.initial_qpos, &self.object_initial_pose.position);
         if start > MAX_APPROACH_DISTANCE_M {
             return Err((

@@ -124,6 +124,12 @@ struct ManoGrasps {
     init: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
 }
 
+/// Largest translation coordinate a MANO grasp may give (m).
+pub const MAX_MANO_TRANSLATION_M: f64 = 10.0;
+
+/// Largest axis-angle component a MANO grasp may give (rad, two turns).
+pub const MAX_MANO_ROTATION_RAD: f64 = 4.0 * std::f64::consts::PI;
+
 impl ManoGrasps {
     /// Reads the arrays of `mano` (named `name` in errors); warnings for accepted non-mean shapes.
     fn read(
@@ -146,6 +152,22 @@ impl ManoGrasps {
             if let Some(i) = a.data.iter().position(|x| !x.is_finite()) {
                 anyhow::bail!(
                     "{name}: `{f}`: row {}: value {} is not finite",
+                    i / w,
+                    a.data[i]
+                );
+            }
+            // Rotations (axis-angle) of at most a few turns and translations within a
+            // workspace: larger values are a units error (sin/cos of 1e300 are noise).
+            let bound = if f.ends_with(".trans") {
+                MAX_MANO_TRANSLATION_M
+            } else if f.ends_with(".rot") || f.ends_with(".pose") {
+                MAX_MANO_ROTATION_RAD
+            } else {
+                f64::INFINITY
+            };
+            if let Some(i) = a.data.iter().position(|x| x.abs() > bound) {
+                anyhow::bail!(
+                    "{name}: `{f}`: row {}: value {} is beyond ±{bound}",
                     i / w,
                     a.data[i]
                 );

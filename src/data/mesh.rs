@@ -23,6 +23,10 @@ pub struct TriMesh {
 /// Largest vertex coordinate a mesh may have (m).
 pub const MAX_MESH_COORDINATE: f64 = 10.0;
 
+/// Largest mesh file read (64 MiB, about three million OBJ vertices; the YCB meshes are under
+/// 0.2 MiB): a larger one is refused before it is read.
+pub const MAX_MESH_FILE_BYTES: u64 = 64 << 20;
+
 /// An error reading or using a mesh, naming the file.
 #[derive(Debug, thiserror::Error)]
 #[error("{file}: {message}")]
@@ -38,7 +42,7 @@ impl TriMesh {
     /// indices allowed, polygons fanned into triangles); everything else is ignored.
     pub fn read_obj(path: &Path) -> Result<Self, MeshError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| MeshError {
+        let text = crate::io::input::read_input_text(path, MAX_MESH_FILE_BYTES).map_err(|e| MeshError {
             file: file.clone(),
             message: format!("cannot read mesh: {e}"),
         })?;
@@ -132,7 +136,7 @@ impl TriMesh {
     /// merged (every triangle has its own three), which is all volume sampling needs.
     pub fn read_stl(path: &Path) -> Result<Self, MeshError> {
         let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| MeshError {
+        let bytes = crate::io::input::read_input(path, MAX_MESH_FILE_BYTES).map_err(|e| MeshError {
             file: file.clone(),
             message: format!("cannot read mesh: {e}"),
         })?;

@@ -31,12 +31,43 @@ impl MotionTarget {
     }
 }
 
+/// Largest displacement of a motion target from the grasp pose, per axis (m).
+pub const MAX_TARGET_DISPLACEMENT_M: f64 = 2.0;
+
+/// Largest Euler angle of a motion target's rotation (rad, two turns).
+pub const MAX_TARGET_ANGLE_RAD: f64 = 4.0 * std::f64::consts::PI;
+
 /// Loads the targets of a motion-target npz file (`target_pos` N×3, `ang_noise` N×3).
 pub fn load_motion_targets(path: &Path) -> Result<Vec<MotionTarget>, ArrayError> {
     let npz = ArrayFile::read(path)?;
     let n = npz.get("target_pos")?.rows();
     let pos = npz.get_shaped("target_pos", n, 3)?;
     let ang = npz.get_shaped("ang_noise", n, 3)?;
+    // A target the hand could carry the object to: displacements within a workspace, Euler
+    // angles of at most a few turns (the release's are within 0.4 m and 1.2 rad).
+    for (field, a, bound, unit) in [
+        ("target_pos", &pos, MAX_TARGET_DISPLACEMENT_M, "m"),
+        ("ang_noise", &ang, MAX_TARGET_ANGLE_RAD, "rad"),
+    ] {
+        if let Some(i) = a.data.iter().position(|v| !(v.abs() <= bound)) {
+            return Err(ArrayError {
+                file: npz.file.clone(),
+                field: field.into(),
+                message: format!(
+                    "row {}: {} {unit}: expected a finite value within ±{bound} {unit}",
+                    i / 3,
+                    a.data[i]
+                ),
+            });
+        }
+    }
+    if n == 0 {
+        return Err(ArrayError {
+            file: npz.file.clone(),
+            field: "target_pos".into(),
+            message: "no targets: expected at least one row".into(),
+        });
+    }
     Ok((0..n)
         .map(|i| MotionTarget {
             displacement: [pos.row(i)[0], pos.row(i)[1], pos.row(i)[2]],

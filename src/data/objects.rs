@@ -149,7 +149,7 @@ impl Catalogue {
     /// "dims": [0, 0, 0], "mesh": "mug.obj"}]}`; a relative `mesh` path is taken from the file's
     /// folder. Errors name the file and the object.
     pub fn with_user_file(mut self, path: &std::path::Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
             .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
         let user: UserObjects = serde_json::from_str(&text).map_err(|e| {
             anyhow::anyhow!(

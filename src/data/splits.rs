@@ -25,7 +25,7 @@ impl SplitFile {
 
     /// Reads a split file; errors name the file.
     pub fn read(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
             .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
         serde_json::from_str(&text).map_err(|e| {
             anyhow::anyhow!(

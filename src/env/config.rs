@@ -275,7 +275,7 @@ impl Default for GraspTaskConfig {
 impl GraspTaskConfig {
     /// Checks every setting against its meaningful range; the error names the key (`task.…`).
     pub fn validate(&self) -> Result<(), String> {
-        use crate::sim::config::{check_count, check_range};
+        use crate::sim::config::{check_count, check_positive, check_range};
         for (key, v) in [
             ("task.finger_action_std", self.finger_action_std),
             (
@@ -291,7 +291,7 @@ impl GraspTaskConfig {
                 self.unguided_wrist_action_std,
             ),
         ] {
-            check_range(key, v, 0.0, 10.0, "")?;
+            check_positive(key, v, 10.0, "")?;
         }
         check_count("task.grasp_steps", self.grasp_steps, 0, 100_000)?;
         check_count("task.trail_steps", self.trail_steps, 0, 100_000)?;

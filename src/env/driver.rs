@@ -39,6 +39,14 @@ pub fn run_episodes(
     for k in 0..venv.episode_steps() {
         let observations = last.as_ref().map_or(&initial, |o| &o.observations);
         let actions = agent.act(venv, observations, k);
+        if let Some(i) = actions.iter().position(|a| !a.is_finite()) {
+            return Err(SimError::NonFiniteInput {
+                what: "action of the policy (its weights, observation normaliser or action scale \
+                       task.*_action_std are at fault)",
+                index: i,
+                value: f64::from(actions[i]),
+            });
+        }
         let outcome = venv.step(&actions)?;
         agent.stepped(venv, &outcome, k);
         last = Some(outcome);

@@ -156,7 +156,11 @@ impl Solid {
                         v[a] *= scale[a];
                     }
                 }
-                Self::Grid(Arc::new(SolidGrid::from_mesh(&mesh, h)))
+                Self::Grid(Arc::new(SolidGrid::from_mesh(
+                    &mesh,
+                    h,
+                    &path.display().to_string(),
+                )?))
             }
         })
     }
@@ -173,8 +177,9 @@ pub struct SolidGrid {
 
 impl SolidGrid {
     /// Voxelises `mesh` at spacing `h` (m): for every column of cell centres a ray along +z
-    /// crosses the triangles, and the cells between entry and exit crossings are inside.
-    pub fn from_mesh(mesh: &TriMesh, h: f64) -> Self {
+    /// crosses the triangles, and the cells between entry and exit crossings are inside. A grid
+    /// beyond the machine's memory (a large mesh at a fine `h`) is refused, naming `file`.
+    pub fn from_mesh(mesh: &TriMesh, h: f64, file: &str) -> Result<Self, MeshError> {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for v in &mesh.vertices {
@@ -187,7 +192,24 @@ impl SolidGrid {
             lo[a] -= h;
             hi[a] += h;
         }
-        let n = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / h).ceil() as usize);
+        let extent = [0, 1, 2].map(|a| ((hi[a] - lo[a]) / h).ceil());
+        let cells = extent[0] * extent[1] * extent[2];
+        let columns = extent[0] * extent[1];
+        crate::memory::ensure_fits(
+            &format!(
+                "the interpenetration grid of {file} ({} × {} × {} cells at {} mm)",
+                extent[0],
+                extent[1],
+                extent[2],
+                h * 1e3
+            ),
+            cells + columns * std::mem::size_of::<Vec<u32>>() as f64,
+        )
+        .map_err(|e| MeshError {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        let n = extent.map(|e| e as usize);
         // Triangles bucketed by the columns their xy bounds cover.
         let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); n[0] * n[1]];
         let col = |x: f64, a: usize| ((x - lo[a]) / h - 0.5).floor();
@@ -230,7 +252,7 @@ impl SolidGrid {
                 }
             }
         }
-        Self { lo, h, n, inside }
+        Ok(Self { lo, h, n, inside })
     }
 
     /// Whether the cell holding `p` (mesh frame) is inside.
@@ -539,7 +561,11 @@ fn object_solid(object: &LabelObject, mesh: Option<&TriMesh>, h: f64) -> Result<
                 file: format!("ycb/{}/textured_meshlab.obj", object.name),
                 message: "the interpenetration metric needs the object mesh but no data directory was given (--data DIR or DGRASP_DATA)".into(),
             })?;
-            Solid::Grid(Arc::new(SolidGrid::from_mesh(mesh, h)))
+            let file = object.mesh.as_ref().map_or_else(
+                || format!("ycb/{}/textured_meshlab.obj", object.name),
+                |m| m.display().to_string(),
+            );
+            Solid::Grid(Arc::new(SolidGrid::from_mesh(mesh, h, &file)?))
         }
     })
 }
@@ -595,7 +621,7 @@ mod tests {
 
     #[test]
     fn voxelised_box_has_the_box_volume() {
-        let g = SolidGrid::from_mesh(&TriMesh::cuboid([0.02, 0.015, 0.01]), 0.001);
+        let g = SolidGrid::from_mesh(&TriMesh::cuboid([0.02, 0.015, 0.01]), 0.001, "box").unwrap();
         let exact = 0.04 * 0.03 * 0.02;
         assert!((g.volume() - exact).abs() / exact < 0.02, "{}", g.volume());
         assert!(g.contains(&Point3::new(0.019, -0.014, 0.009)));
@@ -614,7 +640,9 @@ mod tests {
         let mesh = Solid::Grid(Arc::new(SolidGrid::from_mesh(
             &TriMesh::cuboid([0.05; 3]),
             0.0005,
-        )));
+            "box",
+        )
+        .unwrap()));
         let turn = Isometry3::from_parts(
             nalgebra::Translation3::new(0.3, 0.1, 0.6),
             UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.5, 0.8)),

@@ -288,7 +288,7 @@ pub enum EvalReport {
 impl EvalReport {
     /// Reads a report written by `eval --json`; errors name the file.
     pub fn read(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
             .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
         let value: serde_json::Value = serde_json::from_str(&text)
             .map_err(|e| anyhow::anyhow!("{}: not JSON: {e}", path.display()))?;
@@ -442,8 +442,15 @@ pub fn merge(parts: &[(PathBuf, EvalReport)]) -> anyhow::Result<EvalReport> {
 /// none missing.
 fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<()> {
     let (first_path, first) = shards[0];
-    let mut owner: Vec<Option<usize>> = vec![None; first.shard.count];
+    let mut owner: BTreeMap<usize, usize> = BTreeMap::new();
     for (k, (path, s)) in shards.iter().enumerate() {
+        anyhow::ensure!(
+            s.shard.count >= 1 && s.shard.index < s.shard.count,
+            "{}: `shard` is {}/{}: expected an index below a count of at least 1",
+            path.display(),
+            s.shard.index,
+            s.shard.count
+        );
         anyhow::ensure!(
             s.shard.count == first.shard.count
                 && s.shard.order == first.shard.order
@@ -460,7 +467,7 @@ fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<()> {
             first.shard.order.name(),
             first.selected_labels
         );
-        if let Some(j) = owner[s.shard.index] {
+        if let Some(&j) = owner.get(&s.shard.index) {
             anyhow::bail!(
                 "{} and {}: both are shard {}/{}",
                 shards[j].0.display(),
@@ -469,22 +476,27 @@ fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<()> {
                 s.shard.count
             );
         }
-        owner[s.shard.index] = Some(k);
+        owner.insert(s.shard.index, k);
     }
-    let missing: Vec<String> = owner
-        .iter()
-        .enumerate()
-        .filter(|(_, o)| o.is_none())
-        .map(|(i, _)| format!("{i}/{}", first.shard.count))
-        .collect();
-    anyhow::ensure!(
-        missing.is_empty(),
-        "merge: missing shard{} {} of {} (run eval --shard for {}, then merge all the parts)",
-        if missing.len() == 1 { "" } else { "s" },
-        missing.join(", "),
-        first.shard.count,
-        if missing.len() == 1 { "it" } else { "them" }
-    );
+    // Every shard index below the count is present once: with as many parts as shards, none is
+    // missing (the count may be far beyond what could be listed, so count before listing).
+    let count = first.shard.count;
+    if owner.len() != count {
+        let missing: Vec<String> = (0..count)
+            .filter(|i| !owner.contains_key(i))
+            .take(8)
+            .map(|i| format!("{i}/{count}"))
+            .collect();
+        let more = count - owner.len() - missing.len();
+        anyhow::bail!(
+            "merge: missing shard{} {}{} of {} (run eval --shard for {}, then merge all the parts)",
+            if count - owner.len() == 1 { "" } else { "s" },
+            missing.join(", "),
+            if more > 0 { format!(" and {more} more") } else { String::new() },
+            count,
+            if count - owner.len() == 1 { "it" } else { "them" }
+        );
+    }
     Ok(())
 }
 

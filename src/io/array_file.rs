@@ -40,7 +40,7 @@ impl ArrayFile {
     /// Reads every array of an npz archive or a joblib pickle (recognised by its first bytes).
     pub fn read(path: &Path) -> Result<Self, ArrayError> {
         let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| ArrayError {
+        let bytes = crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES).map_err(|e| ArrayError {
             file: file.clone(),
             field: "archive".into(),
             message: format!("cannot read: {e}"),
@@ -287,8 +287,26 @@ fn fortran_to_c_order(data: &[f64], shape: &[usize]) -> Vec<f64> {
     out
 }
 
+/// The header length an npy declares (2 bytes in version 1, 4 in versions 2 and 3) fits in the
+/// member: the npy reader allocates the declared length before reading it.
+fn check_npy_header_length(buf: &[u8]) -> Result<(), String> {
+    let declared = match (buf.get(6), buf.get(8..12)) {
+        (Some(1), Some(b)) => u16::from_le_bytes([b[0], b[1]]) as usize + 10,
+        (Some(2 | 3), Some(b)) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize + 12,
+        _ => return Ok(()), // not an npy at all: the reader says so
+    };
+    if declared > buf.len() {
+        return Err(format!(
+            "invalid npy header: it declares {declared} bytes of header in a member of {} bytes",
+            buf.len()
+        ));
+    }
+    Ok(())
+}
+
 fn parse_npy(buf: &[u8]) -> Result<Array, String> {
     use npyz::{DType, TypeChar};
+    check_npy_header_length(buf)?;
     let npy = npyz::NpyFile::new(buf).map_err(|e| format!("invalid npy header: {e}"))?;
     let shape = npy
         .shape()

@@ -12,7 +12,7 @@ pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> anyhow::Result
 
 /// Reads JSON from `path`; errors name the file.
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
         .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: invalid: {e}", path.display()))
 }
@@ -30,7 +30,7 @@ pub fn fnv1a64(bytes: &[u8]) -> String {
 /// the error names the file.
 pub fn file_fingerprint(path: &std::path::Path) -> anyhow::Result<String> {
     let bytes =
-        std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+        crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
     Ok(fnv1a64(&bytes))
 }
 

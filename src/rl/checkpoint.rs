@@ -35,6 +35,7 @@ impl PolicySnapshot {
                     self.layout.obs_dim
                 ));
             }
+            n.validate()?;
         }
         Ok(())
     }

@@ -46,6 +46,25 @@ impl LearnerState {
                 self.params.len()
             ));
         }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0 && self.learning_rate <= 1.0)
+        {
+            return Err(format!(
+                "learning_rate = {}: expected a rate above 0 and at most 1",
+                self.learning_rate
+            ));
+        }
+        for (name, moments, least) in [
+            ("m", &self.adam.m, f32::NEG_INFINITY),
+            ("v", &self.adam.v, 0.0),
+        ] {
+            if let Some(i) = moments.iter().position(|x| !(x.is_finite() && *x >= least)) {
+                return Err(format!(
+                    "adam.{name}[{i}] = {}: expected a finite moment{}",
+                    moments[i],
+                    if least == 0.0 { " ≥ 0" } else { "" }
+                ));
+            }
+        }
         Ok(())
     }
 

@@ -12,6 +12,10 @@ use serde::{Deserialize, Serialize};
 /// Negative slope of the LeakyReLU (PyTorch's default).
 pub const LEAKY_SLOPE: f32 = 0.01;
 
+/// Largest parameter magnitude a loaded policy may have (trained weights are of order 1; a
+/// larger one overflows the activations to infinity).
+pub const MAX_PARAMETER: f32 = 1e6;
+
 /// Shape of one dense layer inside the flat parameter vector: weight `[inputs × outputs]`
 /// (row-major, y = x·W + b) at `offset`, then the bias.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -121,6 +125,13 @@ impl PolicyLayout {
         }
         if let Some(i) = params.iter().position(|p| !p.is_finite()) {
             return Err(format!("parameter {i} is not finite ({})", params[i]));
+        }
+        if let Some(i) = params.iter().position(|p| p.abs() > MAX_PARAMETER) {
+            return Err(format!(
+                "parameter {i} is {}: expected within ±{MAX_PARAMETER} (a trained network's are \
+                 far smaller; such a weight overflows the activations)",
+                params[i]
+            ));
         }
         Ok(())
     }

@@ -175,9 +175,25 @@ impl PpoConfig {
         for &w in &self.hidden {
             count("hidden", w, 4096)?;
         }
+        // What an update costs grows with the weights: bound them (16 × 4096 would be 0.5 G
+        // weights, minutes per forward pass of one rollout).
+        let weights: usize = self.hidden.windows(2).map(|w| w[0] * w[1]).sum::<usize>()
+            + self.hidden[0] * 512
+            + self.hidden[self.hidden.len() - 1] * 64;
+        if weights > MAX_NETWORK_WEIGHTS {
+            return Err(format!(
+                "ppo.hidden {:?}: about {weights} weights per network, expected at most \
+                 {MAX_NETWORK_WEIGHTS} (the reference's [128, 128] has about 0.1 M)",
+                self.hidden
+            ));
+        }
         Ok(())
     }
 }
+
+/// Most weights one network (actor or critic) may have, counting a 512-value observation and a
+/// 64-value output: 8 M (e.g. three hidden layers of 1,600).
+pub const MAX_NETWORK_WEIGHTS: usize = 8_000_000;
 
 impl Default for PpoConfig {
     fn default() -> Self {

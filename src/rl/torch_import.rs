@@ -28,7 +28,7 @@ pub struct TensorData {
 /// `<state dict>/<parameter>` (e.g. `actor_architecture_state_dict/architecture.0.weight`).
 pub fn read_torch_tensors(path: &Path) -> anyhow::Result<HashMap<String, TensorData>> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
+    let bytes = crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
     torch_tensors_from_bytes(bytes, &file)
 }
 
@@ -222,11 +222,16 @@ pub fn import_raisim_gym_policy(
     for (p, v) in params[layout.std_offset..].iter_mut().zip(&std.values) {
         *p = *v as f32;
     }
-    Ok(PolicySnapshot {
+    let snapshot = PolicySnapshot {
         layout,
         params,
         normalizer: None,
-    })
+    };
+    // The same check a policy file gets when it is read: no policy is written that eval refuses.
+    snapshot
+        .validate()
+        .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
+    Ok(snapshot)
 }
 
 #[cfg(test)]

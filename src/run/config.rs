@@ -223,11 +223,10 @@ impl TrainConfig {
     /// in order) applied on top, not yet validated (the caller may still change fields).
     pub fn resolve(file: Option<&Path>, sets: &[&str]) -> anyhow::Result<Self> {
         let base = match file {
-            Some(p) => {
-                let v: serde_json::Value = read_json(p)?;
-                serde_json::from_value(v)
-                    .with_context(|| format!("{}: not a train-grasp config", p.display()))?
-            }
+            // Read as the config itself (not through a JSON value, which would keep the last
+            // of two equal keys): a key given twice is refused, as in a run's config.json.
+            Some(p) => read_json::<Self>(p)
+                .with_context(|| format!("{}: not a train-grasp config", p.display()))?,
             None => Self::default(),
         };
         base.with_sets(sets)

@@ -113,7 +113,7 @@ pub fn motion_evaluation(
     eprintln!(
         "eval motion: {} labels × {} targets of {} = {} episodes, grasp {} + motion {} steps{}",
         plan.labels.len(),
-        req.targets_per_label.max(1),
+        req.targets_per_label,
         plan.targets_path.display(),
         plan.episodes.len(),
         cfg.task.grasp_steps + 1,
@@ -128,7 +128,7 @@ pub fn motion_evaluation(
     let report = MotionReport {
         labels: inputs.labels.display().to_string(),
         targets: plan.targets_path.display().to_string(),
-        targets_per_label: req.targets_per_label.max(1),
+        targets_per_label: req.targets_per_label,
         grasp_steps: cfg.task.grasp_steps + 1,
         motion_steps: req.motion_steps,
         static_grasp,
@@ -144,11 +144,23 @@ pub fn motion_evaluation(
     Ok(report)
 }
 
+/// Memory one planned motion episode holds until the report is written (bytes, estimated: its
+/// plan entry, its result and its share of the report's JSON).
+const EPISODE_RESULT_BYTES: f64 = 1024.0;
+
 /// The episodes of a selection: label k (its position in the unsharded selection) takes
 /// targets k·n … k·n + n − 1 of the target file, cyclically.
 fn plan(req: &MotionRequest, selection: Selection) -> anyhow::Result<Plan> {
     let (targets_path, targets) = resolve_motion_targets(&req.targets, req.inputs.data.as_deref())?;
-    let per = req.targets_per_label.max(1);
+    let per = req.targets_per_label;
+    anyhow::ensure!(per >= 1, "--targets-per-label: expected at least 1, got 0");
+    crate::memory::ensure_fits(
+        &format!(
+            "{} labels × --targets-per-label {per}",
+            selection.positions.len()
+        ),
+        selection.positions.len() as f64 * per as f64 * EPISODE_RESULT_BYTES,
+    )?;
     let n_targets = targets.len();
     let episodes = selection
         .positions

@@ -140,17 +140,21 @@ impl GoalFlags {
             finite,
             "--position-min/max, --angle-min/max: expected finite numbers"
         );
+        let reach = crate::data::motion_targets::MAX_TARGET_DISPLACEMENT_M;
         for k in 0..3 {
             anyhow::ensure!(
-                position_min[k] <= position_max[k] && position_max[k] - position_min[k] <= 2.0,
-                "--position-min/max: axis {k}: expected min ≤ max within 2 m, got {} and {}",
+                position_min[k] <= position_max[k]
+                    && position_min[k].abs() <= reach
+                    && position_max[k].abs() <= reach,
+                "--position-min/max: axis {k}: expected min ≤ max within ±{reach} m, got {} and {}",
                 position_min[k],
                 position_max[k]
             );
         }
+        let turn = 2.0 * std::f64::consts::PI;
         anyhow::ensure!(
-            angle_min <= angle_max && angle_max - angle_min <= 2.0 * std::f64::consts::PI,
-            "--angle-min/max: expected min ≤ max within 2π, got {angle_min} and {angle_max}"
+            angle_min <= angle_max && angle_min.abs() <= turn && angle_max.abs() <= turn,
+            "--angle-min/max: expected min ≤ max within ±2π, got {angle_min} and {angle_max}"
         );
         Ok(GoalSpace::Ranges {
             position_min,
@@ -262,6 +266,10 @@ struct Work {
     sequences: Vec<(usize, usize)>,
 }
 
+/// Memory one planned sequence holds until the index is written (bytes, estimated: its target,
+/// its plan entry and its index row).
+const SEQUENCE_PLAN_BYTES: f64 = 512.0;
+
 /// Runs `g`: plans the sequences not yet in `g.out`, checks the directory's manifest (or
 /// writes it), simulates them in batches, writes each sequence and then the index (the
 /// shard's, or the whole one); `report` hears of each stage.
@@ -272,6 +280,11 @@ pub fn generate(g: &Generation, report: &mut dyn FnMut(GenerateEvent)) -> anyhow
     let positions = g
         .shard
         .map_or_else(|| (0..labels.len()).collect(), |s| s.select(labels.len()));
+    // Every label's targets and index rows are held until the index is written.
+    crate::memory::ensure_fits(
+        &format!("{} labels × --per-label {}", labels.len(), g.per_label),
+        labels.len() as f64 * g.per_label as f64 * SEQUENCE_PLAN_BYTES,
+    )?;
     let targets: Vec<Vec<MotionTarget>> = file_index
         .iter()
         .map(|&l| g.goals.targets_of(g.seed, l, g.per_label))

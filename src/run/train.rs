@@ -87,6 +87,16 @@ struct Collected {
     collect_s: f64,
 }
 
+/// Memory one training environment takes (bytes, estimated): its world (measured about
+/// 190 KiB for the MANO hand and one object) and its share of a rollout of `steps` steps
+/// (observations of at most 512 values, actions, means and log-probabilities as f32, the
+/// rollout and the update's minibatch and autodiff copies: about three of each).
+fn env_bytes(steps: usize) -> f64 {
+    const WORLD_BYTES: f64 = 192.0 * 1024.0;
+    let per_step = (512 + 4 * crate::env::ACTION_DIM + 8) as f64 * 4.0 * 3.0;
+    WORLD_BYTES + steps as f64 * per_step
+}
+
 impl Trainer {
     /// Opens the run in `dir` (created by [`crate::run::run_dir::create_run_dir`] for a fresh
     /// run), which `lock` holds for this process, with `cfg` and `inputs`, its environments on
@@ -101,6 +111,15 @@ impl Trainer {
     ) -> anyhow::Result<Self> {
         let data_dir = inputs.data.clone().or_else(crate::data::default_data_dir);
         let labels = load_labels(&inputs.labels, inputs.object, inputs.objects.as_deref())?;
+        let envs = labels.len() as f64 * cfg.envs_per_label as f64;
+        crate::memory::ensure_fits(
+            &format!(
+                "{} labels × envs_per_label {} = {envs} environments",
+                labels.len(),
+                cfg.envs_per_label
+            ),
+            envs * env_bytes(cfg.task.episode_steps()),
+        )?;
         let mut cfg = cfg;
         let mut search_env_steps = 0;
         if matches!(start, Start::Fresh { .. }) && cfg.base_search.generations > 0 {
@@ -248,6 +267,17 @@ impl Trainer {
         self.env_steps += total as u64;
         metrics.env_steps = self.env_steps;
         self.update(&rollout, &mut metrics);
+        // A diverged update is stopped here, before it is checkpointed, naming what sized it.
+        if let Some(i) = self.learner.params.iter().position(|p| !p.is_finite()) {
+            anyhow::bail!(
+                "iteration {}: the update made network parameter {i} non-finite (learning rate {}, \
+                 ppo.max_grad_norm {}): the run diverged; its last checkpoint is intact, resume it \
+                 with a smaller ppo.learning_rate",
+                self.iteration + 1,
+                self.learner.learning_rate,
+                self.cfg.ppo.max_grad_norm
+            );
+        }
         self.iteration += 1;
         metrics.test_success = self.evaluate()?;
         metrics.append_csv(&self.dir.join("metrics.csv"))?;

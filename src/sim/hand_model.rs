@@ -9,6 +9,10 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::path::Path;
 
+/// Most links a hand description may have (the MANO hand has 52; a larger tree is a crafted or
+/// a wrong file, and every pass over the tree grows with it).
+pub const MAX_HAND_LINKS: usize = 1024;
+
 /// Generalised coordinates of the reference's MANO hand: the wrist's 3 translations and 3
 /// rotations (x, y, z, roll, pitch, yaw; m and rad), then 15 finger joints × 3 revolute axes (rad),
 /// in the order of `rsc/mano_double/mano.urdf`. Labels, recordings and the simulator speak it.
@@ -208,7 +212,7 @@ impl HandModel {
     /// Reads a JSON hand description (the built-in format) and validates it.
     pub fn from_json_file(path: &Path) -> Result<Self, HandModelError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path)
+        let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
             .map_err(|e| HandModelError::new(&file, "file", format!("cannot read: {e}")))?;
         Self::from_json_str(&text, &file)
     }
@@ -265,6 +269,16 @@ impl HandModel {
     /// root, no link with two parents, joints listed parent-before-child, unit axes, ordered
     /// limits, finite numbers, keypoints and contact links naming existing links.
     pub fn validate(&self, file: &str) -> Result<(), HandModelError> {
+        if self.links.len() > MAX_HAND_LINKS {
+            return Err(HandModelError::new(
+                file,
+                "links",
+                format!(
+                    "{} links: expected at most {MAX_HAND_LINKS} (the MANO hand has 52)",
+                    self.links.len()
+                ),
+            ));
+        }
         let names = self.validate_links(file)?;
         self.validate_tree(file, &names)?;
         for j in &self.joints {
@@ -324,11 +338,12 @@ impl HandModel {
         let mut children = HashSet::new();
         let mut seen_links: HashSet<&str> = HashSet::new();
         let mut joint_names = HashSet::new();
+        let all_children: HashSet<&str> = self.joints.iter().map(|j| j.child.as_str()).collect();
         let root_candidates: Vec<&str> = self
             .links
             .iter()
             .map(|l| l.name.as_str())
-            .filter(|n| !self.joints.iter().any(|j| j.child == *n))
+            .filter(|n| !all_children.contains(n))
             .collect();
         if root_candidates.len() != 1 {
             return Err(HandModelError::new(

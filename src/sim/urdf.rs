@@ -8,10 +8,11 @@
 //! Keypoints and contact links are not part of URDF: they come from [`HandAnnotations`].
 
 use crate::sim::hand_model::{
+    MAX_HAND_LINKS,
     Collision, ContactLink, HandModel, HandModelError, Inertial, Joint, JointKind, Keypoint, Link,
     Origin, Shape,
 };
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 /// The D-Grasp annotations of a hand that a URDF lacks.
@@ -54,7 +55,7 @@ impl HandAnnotations {
 /// Mesh paths are kept relative to the URDF's folder. Errors name the file and the element.
 pub fn load_urdf(path: &Path, annotations: &HandAnnotations) -> Result<HandModel, HandModelError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path)
+    let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
         .map_err(|e| HandModelError::new(&file, "file", format!("cannot read: {e}")))?;
     parse_urdf(&text, &file, annotations)
 }
@@ -85,6 +86,16 @@ pub fn parse_urdf(
             "joint" => joints.push(parse_joint(node, file)?),
             _ => {}
         }
+    }
+    if links.len() > MAX_HAND_LINKS {
+        return Err(HandModelError::new(
+            file,
+            "robot",
+            format!(
+                "{} links: expected at most {MAX_HAND_LINKS} (the MANO hand has 52)",
+                links.len()
+            ),
+        ));
     }
     let joints = order_joints_depth_first(joints, &links, file)?;
 
@@ -149,9 +160,10 @@ fn order_joints_depth_first(
             }
         }
     }
+    let children: HashSet<&str> = joints.iter().map(|j| j.child.as_str()).collect();
     let roots: Vec<&Link> = links
         .iter()
-        .filter(|l| !joints.iter().any(|j| j.child == l.name))
+        .filter(|l| !children.contains(l.name.as_str()))
         .collect();
     if roots.len() != 1 {
         let names: Vec<&str> = roots.iter().map(|l| l.name.as_str()).collect();
@@ -161,9 +173,11 @@ fn order_joints_depth_first(
             format!("expected exactly one root link, found {names:?}"),
         ));
     }
-    let mut ordered = Vec::with_capacity(joints.len());
+    let ordered = depth_first_order(&roots[0].name, &joints, file)?;
     let mut used = vec![false; joints.len()];
-    visit_depth_first(&roots[0].name, &joints, &mut used, &mut ordered, file)?;
+    for &i in &ordered {
+        used[i] = true;
+    }
     if let Some(i) = used.iter().position(|u| !u) {
         return Err(HandModelError::new(
             file,
@@ -174,21 +188,21 @@ fn order_joints_depth_first(
             ),
         ));
     }
-    Ok(ordered)
+    Ok(ordered.into_iter().map(|i| joints[i].clone()).collect())
 }
 
-/// Pre-order walk: each joint below `link` in file order, then the subtree of its child.
-fn visit_depth_first(
-    link: &str,
-    joints: &[Joint],
-    used: &mut [bool],
-    ordered: &mut Vec<Joint>,
-    file: &str,
-) -> Result<(), HandModelError> {
-    for i in 0..joints.len() {
-        if joints[i].parent != link {
-            continue;
-        }
+/// Pre-order walk from `root`: each joint below a link in file order, then the subtree of its
+/// child; the joints' indices. Iterative (a chain of any length needs no stack depth); a joint
+/// reached twice means the joint graph has a cycle.
+fn depth_first_order(root: &str, joints: &[Joint], file: &str) -> Result<Vec<usize>, HandModelError> {
+    let mut below: HashMap<&str, Vec<usize>> = HashMap::new();
+    for (i, j) in joints.iter().enumerate() {
+        below.entry(j.parent.as_str()).or_default().push(i);
+    }
+    let mut used = vec![false; joints.len()];
+    let mut ordered = Vec::with_capacity(joints.len());
+    let mut stack: Vec<usize> = below.get(root).into_iter().flatten().rev().copied().collect();
+    while let Some(i) = stack.pop() {
         if used[i] {
             return Err(HandModelError::new(
                 file,
@@ -197,10 +211,12 @@ fn visit_depth_first(
             ));
         }
         used[i] = true;
-        ordered.push(joints[i].clone());
-        visit_depth_first(&joints[i].child, joints, used, ordered, file)?;
+        ordered.push(i);
+        if let Some(next) = below.get(joints[i].child.as_str()) {
+            stack.extend(next.iter().rev());
+        }
     }
-    Ok(())
+    Ok(ordered)
 }
 
 fn parse_vec3(

@@ -80,7 +80,8 @@ impl Canvas {
     /// Draws a world triangle, flat shaded: `color` × (ambient + diffuse) by its normal.
     pub fn triangle(&mut self, a: Point3<f64>, b: Point3<f64>, c: Point3<f64>, color: [u8; 3]) {
         let n = (b - a).cross(&(c - a));
-        if n.norm() == 0.0 {
+        // A degenerate or non-finite triangle covers no pixel (a NaN one would scan the canvas).
+        if n.norm() == 0.0 || !n.norm().is_finite() {
             return;
         }
         let shade = 0.35 + 0.65 * n.normalize().dot(&self.light).abs();
@@ -95,7 +96,7 @@ impl Canvas {
         let y0 = pa.1.min(pb.1).min(pc.1).floor().max(0.0);
         let y1 = pa.1.max(pb.1).max(pc.1).ceil().min(h - 1.0);
         let area = (pb.0 - pa.0) * (pc.1 - pa.1) - (pc.0 - pa.0) * (pb.1 - pa.1);
-        if area.abs() < 1e-12 || x0 > x1 || y0 > y1 {
+        if !area.is_finite() || area.abs() < 1e-12 || x0 > x1 || y0 > y1 {
             return;
         }
         for y in y0 as usize..=y1 as usize {
