@@ -68,14 +68,17 @@ mod tests {
         );
         let limits = "Limit  Soft Limit  Hard Limit  Units\nMax address space         4294967296           unlimited            bytes\n";
         assert_eq!(address_space_limit(limits), Some(4 << 30));
-        let unlimited = "Max address space         unlimited            unlimited            bytes\n";
+        let unlimited =
+            "Max address space         unlimited            unlimited            bytes\n";
         assert_eq!(address_space_limit(unlimited), None);
     }
 
     #[test]
     fn a_plan_beyond_the_limit_is_refused_naming_its_flags() {
         assert!(ensure_fits("--small", 1e6).is_ok());
-        let e = ensure_fits("--envs-per-label", 1e30).unwrap_err().to_string();
+        let e = ensure_fits("--envs-per-label", 1e30)
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("--envs-per-label: needs about"), "{e}");
         assert!(ensure_fits("--x", f64::NAN).is_err());
     }

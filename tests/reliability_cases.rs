@@ -4,6 +4,7 @@
 //! readers; the fuzzing in `tests/fuzz_parsers.rs`.)
 
 mod cli_run;
+mod common;
 use cli_run::{dgrasp, dgrasp_ok};
 use std::path::Path;
 
@@ -44,9 +45,10 @@ fn physics_and_counts_out_of_range_are_refused_before_anything_runs() {
         &["train-grasp", "--set", "sim.dt=-1", "--out", o],
         &["sim.dt"],
     );
-    refused(
+    refused_usage(
         &["train-grasp", "--envs-per-label", "0", "--out", o],
-        &["envs_per_label"],
+        "--envs-per-label",
+        "1..=10000",
     );
     refused(
         &["train-grasp", "--set", "ppo.minibatches=0", "--out", o],
@@ -204,12 +206,17 @@ fn render_sizes_beyond_their_bounds_are_refused() {
     let png = tmp.path().join("png");
     let p = png.to_str().unwrap();
     let r = rec.to_str().unwrap();
-    refused(&["render", r, "--out", p, "--width", "0"], &["--width"]);
-    refused(
+    refused_usage(
+        &["render", r, "--out", p, "--width", "0"],
+        "--width",
+        "16..=8192",
+    );
+    refused_usage(
         &[
             "render", r, "--out", p, "--width", "100000", "--height", "100000",
         ],
-        &["--width"],
+        "--width",
+        "16..=8192",
     );
 }
 
@@ -460,4 +467,539 @@ fn the_report_states_the_seconds_of_hold_it_scores() {
     let (short, table) = seconds(&["--set", "task.trail_steps=4"]);
     assert!((short - 2.0 * 13.0 * 0.00222).abs() < 1e-9, "{short}");
     assert!(table.contains(": 0.06 s of hold"), "{table}");
+}
+
+/// Runs `dgrasp args` under a 4 GiB address-space limit (`ulimit -v`), as a small machine
+/// would, and asserts a clean refusal: exit 1, one `error:` line naming every `needles`.
+fn refused_within_4_gib(args: &[&str], needles: &[&str]) {
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 4194304 && exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_dgrasp"))
+        .args(args)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "{args:?}: {err}");
+    for n in needles {
+        assert!(
+            errors[0].contains(n),
+            "{args:?}: `{n}` not in {}",
+            errors[0]
+        );
+    }
+}
+
+/// A usage error from the parser: exit 2 and the flag's range named.
+fn refused_usage(args: &[&str], flag: &str, range: &str) {
+    let o = dgrasp(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(flag) && err.contains(range), "{args:?}: {err}");
+}
+
+/// The demo labels with `edit` applied to their arrays, written to `dir/name`.
+fn demo_labels_with(
+    dir: &Path,
+    name: &str,
+    edit: impl FnOnce(&mut dgrasp::io::ArrayFile),
+) -> std::path::PathBuf {
+    let mut f = dgrasp::io::ArrayFile::read(Path::new("assets/labels/demo_labels.npz")).unwrap();
+    edit(&mut f);
+    let p = dir.join(name);
+    f.write_npz(&p, &[]).unwrap();
+    p
+}
+
+/// Values that used to be replaced or passed on silently are refused where they enter: a count
+/// of 0, motion targets no hand reaches, a rotation of 1e300, a key given twice, a NaN episode.
+#[test]
+fn silent_substitutions_are_refused_where_they_enter() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |n: &str| tmp.path().join(n).display().to_string();
+    refused_usage(
+        &[
+            "eval",
+            "--task",
+            "motion",
+            "--policy",
+            "gt-pd",
+            "--targets-per-label",
+            "0",
+        ],
+        "--targets-per-label",
+        "1..=100000",
+    );
+    refused_usage(
+        &[
+            "synth-labels",
+            "--out",
+            &t("s.npz"),
+            "--grasps-per-object",
+            "0",
+        ],
+        "--grasps-per-object",
+        "1..=10000",
+    );
+    refused_usage(
+        &[
+            "generate",
+            "--policy",
+            "gt-pd",
+            "--per-label",
+            "1000000000",
+            "--out",
+            &t("g"),
+        ],
+        "--per-label",
+        "1..=100000",
+    );
+    // Motion targets 1e300 m away.
+    let mut targets = dgrasp::io::ArrayFile::default();
+    for (k, v) in [("target_pos", 1e300), ("ang_noise", 0.0)] {
+        targets.arrays.insert(
+            k.into(),
+            dgrasp::io::Array {
+                shape: vec![4, 3],
+                data: vec![v; 12],
+            },
+        );
+    }
+    targets.write_npz(&tmp.path().join("far.npz"), &[]).unwrap();
+    refused(
+        &[
+            "eval",
+            "--task",
+            "motion",
+            "--policy",
+            "assets/pretrained/demo",
+            "--targets",
+            &t("far.npz"),
+        ],
+        &["far.npz", "target_pos", "row 0"],
+    );
+    // A MANO grasp rotated by 1e300 rad.
+    let mut mano = dgrasp::io::ArrayFile::default();
+    for (k, w, v) in [
+        ("right_hand.trans", 3, vec![0.4, 0.0, 0.6]),
+        ("right_hand.rot", 3, vec![1e300, 0.0, 0.0]),
+        ("right_hand.pose", 45, vec![0.0; 45]),
+        ("object.trans", 3, vec![0.5, 0.0, 0.55]),
+        ("object.rot", 3, vec![0.0; 3]),
+        ("object.id", 1, vec![101.0]),
+    ] {
+        mano.arrays.insert(
+            k.into(),
+            dgrasp::io::Array {
+                shape: if w == 1 { vec![1] } else { vec![1, w] },
+                data: v,
+            },
+        );
+    }
+    mano.write_npz(&tmp.path().join("mano.npz"), &[]).unwrap();
+    refused(
+        &[
+            "labels",
+            "from-mano",
+            &t("mano.npz"),
+            "--flat-hand-mean",
+            "--out",
+            &t("m.npz"),
+        ],
+        &["right_hand.rot", "row 0"],
+    );
+    assert!(!tmp.path().join("m.npz").exists());
+    // A config that gives a key twice (the last used to win silently).
+    let config = std::fs::read_to_string("configs/train-grasp.json").unwrap();
+    let twice = config.replacen(
+        "\"friction\": 0.8",
+        "\"friction\": 0.8, \"friction\": 2.0",
+        1,
+    );
+    assert_ne!(twice, config);
+    std::fs::write(tmp.path().join("twice.json"), twice).unwrap();
+    refused(
+        &[
+            "train-grasp",
+            "--config",
+            &t("twice.json"),
+            "--iterations",
+            "0",
+            "--out",
+            &t("r"),
+        ],
+        &["twice.json", "duplicate field `friction`"],
+    );
+    // An episode with a NaN pose is neither drawn nor exported.
+    let rec = tmp.path().join("rec");
+    dgrasp_ok([
+        "rollout",
+        "--label",
+        "17",
+        "--record",
+        rec.to_str().unwrap(),
+    ]);
+    let episode = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "npz"))
+        .unwrap();
+    let mut e = dgrasp::io::ArrayFile::read(&episode).unwrap();
+    e.arrays.get_mut("qpos").unwrap().data[100] = f64::NAN;
+    e.write_npz(&tmp.path().join("nan.npz"), &[]).unwrap();
+    refused(
+        &["export-gltf", &t("nan.npz"), "--out", &t("nan.glb")],
+        &["nan.npz", "qpos", "NaN"],
+    );
+    refused(
+        &["render", &t("nan.npz"), "--out", &t("png")],
+        &["nan.npz", "qpos", "NaN"],
+    );
+    assert!(!tmp.path().join("nan.glb").exists());
+}
+
+/// Merge parts whose shard says what no split can be are refused, not indexed past their end
+/// (and a count of 10¹⁸ allocates nothing per shard).
+#[test]
+fn merge_parts_with_impossible_shards_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let part = tmp.path().join("part0.json");
+    dgrasp_ok([
+        "eval",
+        "--policy",
+        "gt-pd",
+        "--object",
+        "101",
+        "--shard",
+        "0/2",
+        "--json",
+        part.to_str().unwrap(),
+    ]);
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&part).unwrap()).unwrap();
+    let out = tmp.path().join("m.json");
+    for (k, (index, count), needle) in [
+        (0, (5u64, 2u64), "5/2"),
+        (1, (0, 0), "0/0"),
+        (
+            2,
+            (0, 1_000_000_000_000_000_000),
+            "and 999999999999999991 more",
+        ),
+    ] {
+        let mut v = value.clone();
+        v["shard"]["index"] = index.into();
+        v["shard"]["count"] = count.into();
+        let p = tmp.path().join(format!("p{k}.json"));
+        std::fs::write(&p, v.to_string()).unwrap();
+        refused_within_4_gib(
+            &[
+                "merge",
+                p.to_str().unwrap(),
+                "--json",
+                out.to_str().unwrap(),
+            ],
+            &[needle],
+        );
+    }
+    assert!(!out.exists());
+}
+
+/// Sizes that would take more memory than the machine has are refused with the figure before
+/// anything is allocated: environments, an interpenetration grid, an npy header's length.
+#[test]
+fn sizes_beyond_memory_are_refused_with_the_figure() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |n: &str| tmp.path().join(n).display().to_string();
+    refused_within_4_gib(
+        &["train-grasp", "--envs-per-label", "10000", "--out", &t("r")],
+        &["envs_per_label 10000", "GiB", "ulimit -v"],
+    );
+    // A 2 m cube mesh object: its 1 mm interpenetration grid is 8 × 10⁹ cells.
+    let mut obj = String::new();
+    for c in 0..8 {
+        obj += &format!(
+            "v {} {} {}\n",
+            (c & 1) * 2 - 1,
+            (c >> 1 & 1) * 2 - 1,
+            (c >> 2 & 1) * 2 - 1
+        );
+    }
+    for f in [
+        [1, 3, 4, 2],
+        [5, 6, 8, 7],
+        [1, 2, 6, 5],
+        [3, 7, 8, 4],
+        [1, 5, 7, 3],
+        [2, 4, 8, 6],
+    ] {
+        obj += &format!(
+            "f {} {} {}\nf {} {} {}\n",
+            f[0], f[1], f[2], f[0], f[2], f[3]
+        );
+    }
+    std::fs::write(tmp.path().join("cube.obj"), obj).unwrap();
+    let objects = serde_json::json!({"objects": [
+        {"id": 204, "name": "cube", "mass": 0.2, "collision": "mesh", "dims": [2, 2, 2],
+         "mesh": t("cube.obj")}
+    ]});
+    std::fs::write(tmp.path().join("cube.json"), objects.to_string()).unwrap();
+    let labels = demo_labels_with(tmp.path(), "cube_labels.npz", |f| {
+        for (k, v) in [
+            ("obj_type_stacked", 2.0),
+            ("obj_idx_stacked", 204.0),
+            ("label_object_id", 204.0),
+        ] {
+            f.arrays.get_mut(k).unwrap().data.fill(v);
+        }
+    });
+    refused_within_4_gib(
+        &[
+            "eval",
+            "--policy",
+            "gt-pd",
+            "--objects",
+            &t("cube.json"),
+            "--labels",
+            labels.to_str().unwrap(),
+            "--label",
+            "0",
+        ],
+        &["cube.obj", "interpenetration grid", "GiB"],
+    );
+    // An npy (version 2) whose header claims 4 GiB.
+    {
+        let mut z = zip::ZipWriter::new(std::fs::File::create(tmp.path().join("h.npz")).unwrap());
+        z.start_file("final_qpos.npy", zip::write::FileOptions::default())
+            .unwrap();
+        let mut npy = b"\x93NUMPY\x02\x00".to_vec();
+        npy.extend(0xFFFF_FFF0u32.to_le_bytes());
+        npy.extend(b"{'descr'");
+        std::io::Write::write_all(&mut z, &npy).unwrap();
+        z.finish().unwrap();
+    }
+    refused_within_4_gib(
+        &["eval", "--policy", "gt-pd", "--labels", &t("h.npz")],
+        &["h.npz", "final_qpos", "declares"],
+    );
+}
+
+/// Inputs that used to overflow the stack, block or read without end: a 50,000-link URDF chain,
+/// a label file that is a FIFO, a mesh of hundreds of megabytes.
+#[test]
+fn deep_endless_or_huge_inputs_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |n: &str| tmp.path().join(n).display().to_string();
+    let n = 50_000;
+    let mut urdf = String::from("<robot name=\"chain\">\n");
+    for i in 0..n {
+        urdf += &format!("<link name=\"l{i}\"/>\n");
+    }
+    for i in 0..n - 1 {
+        urdf += &format!(
+            "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{i}\"/><child link=\"l{}\"/>\
+             <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\"/></joint>\n",
+            i + 1
+        );
+    }
+    urdf += "</robot>\n";
+    std::fs::write(tmp.path().join("chain.urdf"), urdf).unwrap();
+    refused(
+        &["hand", "show", &t("chain.urdf")],
+        &["chain.urdf", "50000 links", "1024"],
+    );
+    refused(
+        &[
+            "hand",
+            "import-urdf",
+            &t("chain.urdf"),
+            "--out",
+            &t("chain.json"),
+        ],
+        &["chain.urdf", "50000 links"],
+    );
+    assert!(std::process::Command::new("mkfifo")
+        .arg(tmp.path().join("fifo.npz"))
+        .status()
+        .unwrap()
+        .success());
+    refused(
+        &["eval", "--policy", "gt-pd", "--labels", &t("fifo.npz")],
+        &["fifo.npz", "not a regular file"],
+    );
+    // A 100 MiB mesh (sparse: refused from its size, never read).
+    std::fs::File::create(tmp.path().join("huge.obj"))
+        .unwrap()
+        .set_len(100 << 20)
+        .unwrap();
+    let objects = serde_json::json!({"objects": [
+        {"id": 203, "name": "huge", "mass": 0.2, "collision": "mesh", "dims": [0.1, 0.1, 0.1],
+         "mesh": t("huge.obj")}
+    ]});
+    std::fs::write(tmp.path().join("huge.json"), objects.to_string()).unwrap();
+    let labels = demo_labels_with(tmp.path(), "huge_labels.npz", |f| {
+        for (k, v) in [
+            ("obj_type_stacked", 2.0),
+            ("obj_idx_stacked", 203.0),
+            ("label_object_id", 203.0),
+        ] {
+            f.arrays.get_mut(k).unwrap().data.fill(v);
+        }
+    });
+    refused(
+        &[
+            "eval",
+            "--policy",
+            "gt-pd",
+            "--objects",
+            &t("huge.json"),
+            "--labels",
+            labels.to_str().unwrap(),
+        ],
+        &["huge.obj", "104857600 bytes", "at most 67108864"],
+    );
+}
+
+/// What makes a network's output non-finite is named where it enters, not as "non-finite
+/// target" deep in the simulator: NaN keypoints, 3e38 weights, a negative normaliser variance or
+/// clip, a zero action scale, a resumed learning rate of 1e30, a network too large to run.
+#[test]
+fn causes_of_non_finite_actions_are_named_where_they_enter() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |n: &str| tmp.path().join(n).display().to_string();
+    let labels = demo_labels_with(tmp.path(), "nan_keypoints.npz", |f| {
+        f.arrays.get_mut("final_ee").unwrap().data[2 * 63 + 5] = f64::NAN;
+    });
+    refused(
+        &[
+            "eval",
+            "--policy",
+            "assets/pretrained/demo",
+            "--labels",
+            labels.to_str().unwrap(),
+        ],
+        &["nan_keypoints.npz", "row 2", "final_ee"],
+    );
+    let policy = |name: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+        let d = tmp.path().join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::copy("assets/pretrained/demo/config.json", d.join("config.json")).unwrap();
+        let mut p: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string("assets/pretrained/demo/policy.json").unwrap(),
+        )
+        .unwrap();
+        edit(&mut p);
+        std::fs::write(d.join("policy.json"), p.to_string()).unwrap();
+        d.display().to_string()
+    };
+    let huge = policy("huge_weights", &|p| {
+        p["params"][0] = 3e38.into();
+    });
+    refused(
+        &["eval", "--policy", &huge],
+        &["policy.json", "parameter 0", "±1000000"],
+    );
+    let obs = 279;
+    for (name, var, clip, needle) in [
+        ("negative_var", -1.0, 10.0, "normalizer.var[0]"),
+        ("negative_clip", 1.0, -1.0, "normalizer.clip"),
+    ] {
+        let d = policy(name, &|p| {
+            p["normalizer"] = serde_json::json!({
+                "mean": vec![0.0; obs], "var": vec![var; obs], "count": 10.0, "clip": clip
+            });
+        });
+        refused(&["eval", "--policy", &d], &["policy.json", needle]);
+    }
+    refused(
+        &[
+            "train-grasp",
+            "--set",
+            "task.finger_action_std=0",
+            "--out",
+            &t("a"),
+        ],
+        &["task.finger_action_std"],
+    );
+    refused(
+        &[
+            "train-grasp",
+            "--set",
+            "ppo.hidden=[4096,4096,4096,4096]",
+            "--out",
+            &t("b"),
+        ],
+        &["ppo.hidden", "weights"],
+    );
+    // A checkpoint whose learning rate is 1e30 is not resumed.
+    let run = tmp.path().join("run");
+    dgrasp_ok([
+        "train-grasp",
+        "--iterations",
+        "0",
+        "--envs-per-label",
+        "1",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    for name in ["iter_00000.json", "latest.json"] {
+        let ck = run.join("checkpoints").join(name);
+        let mut c: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&ck).unwrap()).unwrap();
+        c["learner"]["learning_rate"] = 1e30.into();
+        std::fs::write(&ck, c.to_string()).unwrap();
+    }
+    let o = dgrasp([
+        "train-grasp",
+        "--resume",
+        run.to_str().unwrap(),
+        "--iterations",
+        "1",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("learning_rate = 1000000000000000000000000000000"),
+        "{err}"
+    );
+}
+
+/// `import-policy` of a released checkpoint whose tensors are all NaN writes nothing: the
+/// imported policy gets the check a policy file gets when `eval` reads it.
+#[test]
+fn a_checkpoint_with_nan_weights_is_not_imported() {
+    let Some(data) = common::data_dir("a_checkpoint_with_nan_weights_is_not_imported") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let released = data.join("policies/005_tomatocan_dexycb.pt");
+    let mut zin = zip::ZipArchive::new(std::fs::File::open(&released).unwrap()).unwrap();
+    let nan = tmp.path().join("nan.pt");
+    let mut zout = zip::ZipWriter::new(std::fs::File::create(&nan).unwrap());
+    for i in 0..zin.len() {
+        let mut entry = zin.by_index(i).unwrap();
+        let name = entry.name().to_string();
+        let mut bytes = Vec::new();
+        std::io::Read::read_to_end(&mut entry, &mut bytes).unwrap();
+        if name.contains("/data/") && bytes.len() % 4 == 0 {
+            bytes = f32::NAN.to_le_bytes().repeat(bytes.len() / 4);
+        }
+        zout.start_file(name, zip::write::FileOptions::default())
+            .unwrap();
+        std::io::Write::write_all(&mut zout, &bytes).unwrap();
+    }
+    zout.finish().unwrap();
+    let out = tmp.path().join("policy");
+    refused(
+        &[
+            "import-policy",
+            nan.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["nan.pt", "not finite"],
+    );
+    assert!(!out.join("policy.json").exists());
 }

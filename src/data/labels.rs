@@ -157,7 +157,11 @@ impl GraspLabel {
                 &self.keypoints_world,
                 self.object_grasp_pose.position,
             ),
-            ("keypoints in the object frame (final_ee_rel)", &self.keypoints_object, [0.0; 3]),
+            (
+                "keypoints in the object frame (final_ee_rel)",
+                &self.keypoints_object,
+                [0.0; 3],
+            ),
         ] {
             for (k, p) in points.iter().enumerate() {
                 finite(field, p)?;

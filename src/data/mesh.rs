@@ -42,9 +42,11 @@ impl TriMesh {
     /// indices allowed, polygons fanned into triangles); everything else is ignored.
     pub fn read_obj(path: &Path) -> Result<Self, MeshError> {
         let file = path.display().to_string();
-        let text = crate::io::input::read_input_text(path, MAX_MESH_FILE_BYTES).map_err(|e| MeshError {
-            file: file.clone(),
-            message: format!("cannot read mesh: {e}"),
+        let text = crate::io::input::read_input_text(path, MAX_MESH_FILE_BYTES).map_err(|e| {
+            MeshError {
+                file: file.clone(),
+                message: format!("cannot read mesh: {e}"),
+            }
         })?;
         Self::parse_obj(&text, &file)
     }
@@ -136,10 +138,11 @@ impl TriMesh {
     /// merged (every triangle has its own three), which is all volume sampling needs.
     pub fn read_stl(path: &Path) -> Result<Self, MeshError> {
         let file = path.display().to_string();
-        let bytes = crate::io::input::read_input(path, MAX_MESH_FILE_BYTES).map_err(|e| MeshError {
-            file: file.clone(),
-            message: format!("cannot read mesh: {e}"),
-        })?;
+        let bytes =
+            crate::io::input::read_input(path, MAX_MESH_FILE_BYTES).map_err(|e| MeshError {
+                file: file.clone(),
+                message: format!("cannot read mesh: {e}"),
+            })?;
         Self::parse_stl(&bytes, &file)
     }
 

@@ -49,7 +49,11 @@ pub fn load_motion_targets(path: &Path) -> Result<Vec<MotionTarget>, ArrayError>
         ("target_pos", &pos, MAX_TARGET_DISPLACEMENT_M, "m"),
         ("ang_noise", &ang, MAX_TARGET_ANGLE_RAD, "rad"),
     ] {
-        if let Some(i) = a.data.iter().position(|v| !(v.abs() <= bound)) {
+        if let Some(i) = a
+            .data
+            .iter()
+            .position(|v| !v.is_finite() || v.abs() > bound)
+        {
             return Err(ArrayError {
                 file: npz.file.clone(),
                 field: field.into(),

@@ -637,12 +637,9 @@ mod tests {
         let v = link.volume_inside(&[pose], &object, &Isometry3::identity(), 0.0005);
         assert!((v * 1e6 - 2.0).abs() < 0.02, "{} cm³", v * 1e6);
         // The same with the object as a voxelised mesh and both bodies rotated together.
-        let mesh = Solid::Grid(Arc::new(SolidGrid::from_mesh(
-            &TriMesh::cuboid([0.05; 3]),
-            0.0005,
-            "box",
-        )
-        .unwrap()));
+        let mesh = Solid::Grid(Arc::new(
+            SolidGrid::from_mesh(&TriMesh::cuboid([0.05; 3]), 0.0005, "box").unwrap(),
+        ));
         let turn = Isometry3::from_parts(
             nalgebra::Translation3::new(0.3, 0.1, 0.6),
             UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.5, 0.8)),

@@ -492,9 +492,17 @@ fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<()> {
             "merge: missing shard{} {}{} of {} (run eval --shard for {}, then merge all the parts)",
             if count - owner.len() == 1 { "" } else { "s" },
             missing.join(", "),
-            if more > 0 { format!(" and {more} more") } else { String::new() },
+            if more > 0 {
+                format!(" and {more} more")
+            } else {
+                String::new()
+            },
             count,
-            if count - owner.len() == 1 { "it" } else { "them" }
+            if count - owner.len() == 1 {
+                "it"
+            } else {
+                "them"
+            }
         );
     }
     Ok(())

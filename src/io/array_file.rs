@@ -40,11 +40,12 @@ impl ArrayFile {
     /// Reads every array of an npz archive or a joblib pickle (recognised by its first bytes).
     pub fn read(path: &Path) -> Result<Self, ArrayError> {
         let file = path.display().to_string();
-        let bytes = crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES).map_err(|e| ArrayError {
-            file: file.clone(),
-            field: "archive".into(),
-            message: format!("cannot read: {e}"),
-        })?;
+        let bytes = crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES)
+            .map_err(|e| ArrayError {
+                file: file.clone(),
+                field: "archive".into(),
+                message: format!("cannot read: {e}"),
+            })?;
         Self::from_bytes(&bytes, &file)
     }
 
@@ -491,6 +492,21 @@ mod tests {
         let a = parse_npy(&npy).unwrap();
         assert_eq!(a.shape, shape.to_vec());
         assert_eq!(a.data, c);
+    }
+
+    #[test]
+    fn a_header_length_beyond_the_member_is_refused_before_the_reader_allocates_it() {
+        for (version, len) in [(1u8, vec![0xF0, 0xFF]), (2, vec![0xF0, 0xFF, 0xFF, 0xFF])] {
+            let mut npy = b"\x93NUMPY".to_vec();
+            npy.extend([version, 0]);
+            npy.extend(len);
+            npy.extend(b"{'descr'");
+            let e = parse_npy(&npy).unwrap_err();
+            assert!(
+                e.contains("declares") && e.contains("bytes of header"),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -29,8 +29,8 @@ pub fn fnv1a64(bytes: &[u8]) -> String {
 /// [`fnv1a64`] of a file's bytes (a label file's identity in reports and run directories);
 /// the error names the file.
 pub fn file_fingerprint(path: &std::path::Path) -> anyhow::Result<String> {
-    let bytes =
-        crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    let bytes = crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
     Ok(fnv1a64(&bytes))
 }
 

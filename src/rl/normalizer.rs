@@ -31,16 +31,28 @@ impl ObsNormalizer {
     /// above 0 (the error names the field).
     pub fn validate(&self) -> Result<(), String> {
         if let Some(i) = self.mean.iter().position(|m| !m.is_finite()) {
-            return Err(format!("normalizer.mean[{i}] = {}: expected a finite number", self.mean[i]));
+            return Err(format!(
+                "normalizer.mean[{i}] = {}: expected a finite number",
+                self.mean[i]
+            ));
         }
         if let Some(i) = self.var.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
-            return Err(format!("normalizer.var[{i}] = {}: expected a finite variance ≥ 0", self.var[i]));
+            return Err(format!(
+                "normalizer.var[{i}] = {}: expected a finite variance ≥ 0",
+                self.var[i]
+            ));
         }
         if !(self.count.is_finite() && self.count >= 0.0) {
-            return Err(format!("normalizer.count = {}: expected a finite count ≥ 0", self.count));
+            return Err(format!(
+                "normalizer.count = {}: expected a finite count ≥ 0",
+                self.count
+            ));
         }
         if !(self.clip.is_finite() && self.clip > 0.0) {
-            return Err(format!("normalizer.clip = {}: expected a finite bound > 0", self.clip));
+            return Err(format!(
+                "normalizer.clip = {}: expected a finite bound > 0",
+                self.clip
+            ));
         }
         Ok(())
     }

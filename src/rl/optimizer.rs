@@ -46,7 +46,9 @@ impl LearnerState {
                 self.params.len()
             ));
         }
-        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0 && self.learning_rate <= 1.0)
+        if !(self.learning_rate.is_finite()
+            && self.learning_rate > 0.0
+            && self.learning_rate <= 1.0)
         {
             return Err(format!(
                 "learning_rate = {}: expected a rate above 0 and at most 1",

@@ -28,7 +28,8 @@ pub struct TensorData {
 /// `<state dict>/<parameter>` (e.g. `actor_architecture_state_dict/architecture.0.weight`).
 pub fn read_torch_tensors(path: &Path) -> anyhow::Result<HashMap<String, TensorData>> {
     let file = path.display().to_string();
-    let bytes = crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES).map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
+    let bytes = crate::io::input::read_input(path, crate::io::input::MAX_ARCHIVE_BYTES)
+        .map_err(|e| anyhow::anyhow!("{file}: cannot read: {e}"))?;
     torch_tensors_from_bytes(bytes, &file)
 }
 

@@ -8,9 +8,8 @@
 //! Keypoints and contact links are not part of URDF: they come from [`HandAnnotations`].
 
 use crate::sim::hand_model::{
-    MAX_HAND_LINKS,
     Collision, ContactLink, HandModel, HandModelError, Inertial, Joint, JointKind, Keypoint, Link,
-    Origin, Shape,
+    Origin, Shape, MAX_HAND_LINKS,
 };
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -194,14 +193,24 @@ fn order_joints_depth_first(
 /// Pre-order walk from `root`: each joint below a link in file order, then the subtree of its
 /// child; the joints' indices. Iterative (a chain of any length needs no stack depth); a joint
 /// reached twice means the joint graph has a cycle.
-fn depth_first_order(root: &str, joints: &[Joint], file: &str) -> Result<Vec<usize>, HandModelError> {
+fn depth_first_order(
+    root: &str,
+    joints: &[Joint],
+    file: &str,
+) -> Result<Vec<usize>, HandModelError> {
     let mut below: HashMap<&str, Vec<usize>> = HashMap::new();
     for (i, j) in joints.iter().enumerate() {
         below.entry(j.parent.as_str()).or_default().push(i);
     }
     let mut used = vec![false; joints.len()];
     let mut ordered = Vec::with_capacity(joints.len());
-    let mut stack: Vec<usize> = below.get(root).into_iter().flatten().rev().copied().collect();
+    let mut stack: Vec<usize> = below
+        .get(root)
+        .into_iter()
+        .flatten()
+        .rev()
+        .copied()
+        .collect();
     while let Some(i) = stack.pop() {
         if used[i] {
             return Err(HandModelError::new(
