@@ -46,6 +46,15 @@ fn corpus(parser: Parser, data: Option<&Path>) -> Vec<PathBuf> {
             repo("assets/pretrained/demo/config.json"),
             repo("assets/pretrained/tomato-soup-can-holding/config.json"),
         ],
+        Parser::ConfigSets => vec![
+            repo("configs/train-grasp.json"),
+            repo("configs/train-grasp-anchored.json"),
+        ],
+        Parser::MergeParts => vec![
+            repo("tests/fuzz_corpus/eval_part_0_of_2.json"),
+            repo("tests/fuzz_corpus/eval_part_1_of_2.json"),
+        ],
+        Parser::Episode => vec![repo("tests/fuzz_corpus/episode_7_frames.npz")],
         _ => Vec::new(),
     };
     if let Some(d) = data {
@@ -63,7 +72,7 @@ fn corpus(parser: Parser, data: Option<&Path>) -> Vec<PathBuf> {
             Parser::Urdf => &["mano/mano_mean.urdf"],
             Parser::Obj => &["ycb/003_cracker_box/textured_meshlab.obj"],
             Parser::Stl => &["mano/meshes/ffprox_mean.stl", "mano/meshes/palm_mean.stl"],
-            Parser::HandJson | Parser::Config => &[],
+            _ => &[],
         };
         files.extend(more.iter().map(|p| d.join(p)).filter(|p| p.exists()));
     }
@@ -83,7 +92,7 @@ fn main() -> anyhow::Result<()> {
         } else {
             a.corpus.clone()
         };
-        if files.is_empty() {
+        if files.is_empty() && !parser.generates_its_inputs() {
             eprintln!("{parser:?}: no corpus (give --data or --corpus), skipped");
             continue;
         }

@@ -19,6 +19,15 @@ fn corpus(parser: Parser) -> Vec<Vec<u8>> {
             "configs/train-grasp.json".into(),
             "assets/pretrained/demo/config.json".into(),
         ],
+        Parser::ConfigSets => vec![
+            "configs/train-grasp.json".into(),
+            "configs/train-grasp-anchored.json".into(),
+        ],
+        Parser::MergeParts => vec![
+            "tests/fuzz_corpus/eval_part_0_of_2.json".into(),
+            "tests/fuzz_corpus/eval_part_1_of_2.json".into(),
+        ],
+        Parser::Episode => vec!["tests/fuzz_corpus/episode_7_frames.npz".into()],
         _ => Vec::new(),
     };
     if let Some(d) = &data {
@@ -29,7 +38,7 @@ fn corpus(parser: Parser) -> Vec<Vec<u8>> {
             Parser::Urdf => &["mano/mano_mean.urdf"],
             Parser::Obj => &["ycb/003_cracker_box/textured_meshlab.obj"],
             Parser::Stl => &["mano/meshes/palm_mean.stl"],
-            Parser::HandJson | Parser::Config => &[],
+            _ => &[],
         };
         files.extend(more.iter().map(|p| d.join(p)));
     }
@@ -44,11 +53,14 @@ fn corpus(parser: Parser) -> Vec<Vec<u8>> {
 fn no_mutated_input_makes_a_parser_panic() {
     for parser in Parser::ALL {
         let corpus = corpus(parser);
-        if corpus.is_empty() {
+        if corpus.is_empty() && !parser.generates_its_inputs() {
             eprintln!("SKIP {parser:?}: its corpus needs the reference data");
             continue;
         }
-        let inputs = if parser == Parser::Torch { 300 } else { INPUTS };
+        let inputs = match parser {
+            Parser::Torch | Parser::Episode => 300,
+            _ => INPUTS,
+        };
         let r = fuzz(parser, &corpus, inputs, 7);
         assert_eq!(
             r.panics, 0,

@@ -345,8 +345,11 @@ fn a_policy_shorter_than_its_layout_and_zero_counts_are_refused() {
         tmp.path().join("never").into(),
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("envs_per_label"), "{err}");
+    assert_eq!(out.status.code(), Some(2), "a usage error: {err}");
+    assert!(
+        err.contains("--envs-per-label") && err.contains("1..=10000"),
+        "{err}"
+    );
 }
 
 /// The demo labels, and environments of the first `labels` of them (`envs_per_label` each) with

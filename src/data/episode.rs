@@ -116,7 +116,12 @@ impl EpisodeRecord {
 
     /// Reads an episode written by [`Self::write`]; errors name the file and the array.
     pub fn read(path: &Path) -> Result<Self, ArrayError> {
-        let f = ArrayFile::read(path)?;
+        Self::from_arrays(&ArrayFile::read(path)?)
+    }
+
+    /// The episode held by the arrays `f` (as [`Self::write`] lays them out); errors name
+    /// `f`'s file and the array.
+    pub fn from_arrays(f: &ArrayFile) -> Result<Self, ArrayError> {
         let n = f.get("phase")?.rows();
         let rows = |name: &str, w: usize| -> Result<Vec<Vec<f64>>, ArrayError> {
             let a = f.get_shaped(name, n, w)?;

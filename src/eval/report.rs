@@ -290,13 +290,15 @@ impl EvalReport {
     pub fn read(path: &Path) -> anyhow::Result<Self> {
         let text = crate::io::input::read_input_text(path, crate::io::input::MAX_TEXT_BYTES)
             .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
-        let value: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| anyhow::anyhow!("{}: not JSON: {e}", path.display()))?;
+        Self::from_json(&text, &path.display().to_string())
+    }
+
+    /// The report in the JSON `text` (named `name` in errors).
+    pub fn from_json(text: &str, name: &str) -> anyhow::Result<Self> {
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| anyhow::anyhow!("{name}: not JSON: {e}"))?;
         let invalid = |e: serde_json::Error| {
-            anyhow::anyhow!(
-                "{}: not an evaluation report of dgrasp eval: {e}",
-                path.display()
-            )
+            anyhow::anyhow!("{name}: not an evaluation report of dgrasp eval: {e}")
         };
         if value.get("per_label").is_some() {
             Ok(Self::Grasp(serde_json::from_value(value).map_err(invalid)?))
@@ -306,8 +308,7 @@ impl EvalReport {
             ))
         } else {
             anyhow::bail!(
-                "{}: not an evaluation report of dgrasp eval (neither `per_label` nor `per_episode`)",
-                path.display()
+                "{name}: not an evaluation report of dgrasp eval (neither `per_label` nor `per_episode`)"
             )
         }
     }

@@ -7,8 +7,16 @@
 //! parsers behind the zip layer see mutated content. A parser passes when every input returns
 //! (an `Ok` or an error); a panic is a finding. Stack overflows and out-of-memory aborts end the
 //! process: run it under a memory limit (`ulimit -v`) and a short seed range to find the input.
+//!
+//! Four targets build their inputs from structure rather than bytes alone: URDF trees generated
+//! whole (chains, forests, cycles, missing links, extreme numbers), run configs with a layer of
+//! `--set` overrides on real keys, pairs of sharded evaluation parts to merge, and recorded
+//! episodes read, turned into a scene, exported as glTF and drawn.
 
+use crate::data::episode::EpisodeRecord;
 use crate::data::mesh::TriMesh;
+use crate::data::objects::Catalogue;
+use crate::eval::report::{merge, EvalReport};
 use crate::io::pickle::{parse_joblib, parse_torch};
 use crate::io::ArrayFile;
 use crate::rl::torch_import::torch_tensors_from_bytes;
@@ -16,6 +24,10 @@ use crate::rng::Xorshift;
 use crate::run::config::TrainConfig;
 use crate::sim::hand_model::HandModel;
 use crate::sim::urdf::{parse_urdf, HandAnnotations};
+use crate::view::gltf::episode_glb;
+use crate::view::raster::Camera;
+use crate::view::render::render_frame;
+use crate::view::scene::EpisodeScene;
 use std::io::{Read, Write};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
@@ -40,11 +52,20 @@ pub enum Parser {
     HandJson,
     /// Run configs (`config.json`), parsed and validated.
     Config,
+    /// Generated URDF trees (any shape and size, extreme numbers), parsed and validated.
+    UrdfTree,
+    /// A run config (mutated) with generated `--set KEY=VALUE` overrides on its real keys, then
+    /// validated: what `train-grasp --config F --set …` does.
+    ConfigSets,
+    /// Two evaluation parts (one mutated) merged as `dgrasp merge` merges them.
+    MergeParts,
+    /// Recorded episodes (npz members mutated) read, made a scene, exported as glTF and drawn.
+    Episode,
 }
 
 impl Parser {
     /// Every parser.
-    pub const ALL: [Parser; 8] = [
+    pub const ALL: [Parser; 12] = [
         Parser::Arrays,
         Parser::Pickle,
         Parser::Torch,
@@ -53,18 +74,32 @@ impl Parser {
         Parser::Stl,
         Parser::HandJson,
         Parser::Config,
+        Parser::UrdfTree,
+        Parser::ConfigSets,
+        Parser::MergeParts,
+        Parser::Episode,
     ];
+
+    /// Whether the target needs no corpus (it generates its inputs whole).
+    pub fn generates_its_inputs(self) -> bool {
+        matches!(self, Parser::UrdfTree)
+    }
 
     /// Whether inputs are zip archives whose members are mutated.
     fn zipped(self) -> bool {
-        matches!(self, Parser::Torch)
+        matches!(self, Parser::Torch | Parser::Episode)
     }
 
     /// Whether inputs are text (numeric tokens are mutated too).
     fn text(self) -> bool {
         matches!(
             self,
-            Parser::Urdf | Parser::Obj | Parser::HandJson | Parser::Config
+            Parser::Urdf
+                | Parser::Obj
+                | Parser::HandJson
+                | Parser::Config
+                | Parser::ConfigSets
+                | Parser::MergeParts
         )
     }
 
@@ -84,8 +119,352 @@ impl Parser {
                 .map_err(anyhow::Error::from)
                 .and_then(|c| c.validate())
                 .is_ok(),
+            Parser::UrdfTree => {
+                let bare = HandAnnotations {
+                    keypoint_joints: Vec::new(),
+                    contact_links: Vec::new(),
+                };
+                parse_urdf(&text(), "fuzz", &bare).is_ok()
+            }
+            Parser::ConfigSets => config_with_sets(bytes).is_ok(),
+            Parser::MergeParts => merge_pair(bytes).is_ok(),
+            Parser::Episode => draw_episode(bytes).is_ok(),
         }
     }
+
+    /// One input for this target from `corpus` (a mutation, or a generated input).
+    fn input(self, corpus: &[Vec<u8>], rng: &mut Xorshift) -> Vec<u8> {
+        let base = |rng: &mut Xorshift| corpus[pick(rng, corpus.len())].clone();
+        match self {
+            Parser::UrdfTree => urdf_tree(rng),
+            Parser::ConfigSets => {
+                let base = base(rng);
+                let mut out = match pick(rng, 3) {
+                    0 => mutate(&base, corpus, true, rng),
+                    1 => mutate_json(&base, rng),
+                    _ => base,
+                };
+                out.extend(SETS_MARKER);
+                out.extend(generated_sets(corpus, rng).join("\n").bytes());
+                out
+            }
+            Parser::MergeParts => {
+                // Mostly two different parts of one split, one of them changed.
+                let i = pick(rng, corpus.len());
+                let j = if pick(rng, 4) == 0 {
+                    i
+                } else {
+                    (i + 1) % corpus.len()
+                };
+                let mut out = if pick(rng, 2) == 0 {
+                    mutate(&corpus[i], corpus, true, rng)
+                } else {
+                    mutate_json(&corpus[i], rng)
+                };
+                out.push(0);
+                out.extend(&corpus[j]);
+                out
+            }
+            _ if self.zipped() => {
+                let b = base(rng);
+                mutate_zip(&b, corpus, self.text(), rng)
+            }
+            _ => {
+                let b = base(rng);
+                mutate(&b, corpus, self.text(), rng)
+            }
+        }
+    }
+}
+
+/// Separates a config from its `--set` lines in a [`Parser::ConfigSets`] input.
+const SETS_MARKER: &[u8] = b"\n\0SETS\n";
+
+/// The config of a [`Parser::ConfigSets`] input with its `--set` lines applied, validated.
+fn config_with_sets(bytes: &[u8]) -> anyhow::Result<TrainConfig> {
+    let at = bytes
+        .windows(SETS_MARKER.len())
+        .position(|w| w == SETS_MARKER)
+        .unwrap_or(bytes.len());
+    let cfg: TrainConfig = serde_json::from_slice(&bytes[..at])?;
+    let sets =
+        String::from_utf8_lossy(bytes.get(at + SETS_MARKER.len()..).unwrap_or(&[])).into_owned();
+    let sets: Vec<&str> = sets.lines().filter(|l| !l.is_empty()).collect();
+    let cfg = cfg.with_sets(&sets)?;
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// One to four `KEY=VALUE` overrides: a key path of the first corpus config's leaves (or, one
+/// time in eight, a made-up one) and an extreme, wrong-typed or structured value.
+fn generated_sets(corpus: &[Vec<u8>], rng: &mut Xorshift) -> Vec<String> {
+    let mut keys = Vec::new();
+    if let Ok(v) = serde_json::from_slice::<serde_json::Value>(&corpus[0]) {
+        leaf_keys(&v, String::new(), &mut keys);
+    }
+    const VALUES: [&str; 16] = [
+        "0",
+        "-1",
+        "1e308",
+        "-1e308",
+        "NaN",
+        "inf",
+        "1e-320",
+        "18446744073709551616",
+        "true",
+        "null",
+        "\"\"",
+        "[]",
+        "{}",
+        "[1e9,1e9,1e9,1e9]",
+        "\"trimesh\"",
+        "0.5",
+    ];
+    (0..1 + pick(rng, 4))
+        .map(|_| {
+            let key = if keys.is_empty() || pick(rng, 8) == 0 {
+                ["sim", "task.reward.nope", "ppo..hidden", "=", "a.b.c.d"][pick(rng, 5)].to_string()
+            } else {
+                keys[pick(rng, keys.len())].clone()
+            };
+            format!("{key}={}", VALUES[pick(rng, VALUES.len())])
+        })
+        .collect()
+}
+
+/// A JSON document with one to three of its values changed: a leaf (number, string, flag)
+/// replaced by an extreme or wrong-typed value, a key removed, or an array element repeated.
+/// Bytes that are not JSON are returned as they are.
+fn mutate_json(bytes: &[u8], rng: &mut Xorshift) -> Vec<u8> {
+    let Ok(mut v) = serde_json::from_slice::<serde_json::Value>(bytes) else {
+        return bytes.to_vec();
+    };
+    for _ in 0..1 + pick(rng, 3) {
+        let mut pointers = Vec::new();
+        json_pointers(&v, String::new(), &mut pointers);
+        if pointers.is_empty() {
+            break;
+        }
+        let at = pointers[pick(rng, pointers.len())].clone();
+        let (parent, key) = at.rsplit_once('/').unwrap_or(("", at.as_str()));
+        let what = pick(rng, 4);
+        let Some(node) = v.pointer_mut(parent) else {
+            continue;
+        };
+        match (node, what) {
+            (serde_json::Value::Object(m), 0) => {
+                m.remove(key);
+            }
+            (serde_json::Value::Array(a), 0) => {
+                if let Ok(k) = key.parse::<usize>() {
+                    if k < a.len() {
+                        let copy = a[k].clone();
+                        for _ in 0..1 + pick(rng, 8) {
+                            a.insert(k, copy.clone());
+                        }
+                    }
+                }
+            }
+            (node, _) => {
+                const VALUES: [&str; 14] = [
+                    "0",
+                    "-1",
+                    "1",
+                    "2",
+                    "1e308",
+                    "-1e308",
+                    "1e-320",
+                    "18446744073709551615",
+                    "true",
+                    "null",
+                    "\"\"",
+                    "[]",
+                    "{}",
+                    "\"x\"",
+                ];
+                let new: serde_json::Value =
+                    serde_json::from_str(VALUES[pick(rng, VALUES.len())]).unwrap_or_default();
+                match node {
+                    serde_json::Value::Object(m) => {
+                        m.insert(key.to_string(), new);
+                    }
+                    serde_json::Value::Array(a) => {
+                        if let Some(slot) = key.parse::<usize>().ok().and_then(|k| a.get_mut(k)) {
+                            *slot = new;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    v.to_string().into_bytes()
+}
+
+/// JSON pointers (`/a/0/b`) of every value below the root of `v`.
+fn json_pointers(v: &serde_json::Value, prefix: String, out: &mut Vec<String>) {
+    let children: Vec<(String, &serde_json::Value)> = match v {
+        serde_json::Value::Object(m) => m.iter().map(|(k, c)| (k.clone(), c)).collect(),
+        serde_json::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (k.to_string(), c))
+            .collect(),
+        _ => return,
+    };
+    for (k, c) in children {
+        let p = format!("{prefix}/{k}");
+        out.push(p.clone());
+        json_pointers(c, p, out);
+    }
+}
+
+/// Dotted paths of every leaf (and every object) of `v`.
+fn leaf_keys(v: &serde_json::Value, prefix: String, out: &mut Vec<String>) {
+    if let serde_json::Value::Object(m) = v {
+        for (k, child) in m {
+            let key = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            out.push(key.clone());
+            leaf_keys(child, key, out);
+        }
+    }
+}
+
+/// The two NUL-separated reports of a [`Parser::MergeParts`] input, merged.
+fn merge_pair(bytes: &[u8]) -> anyhow::Result<EvalReport> {
+    let (a, b) = match bytes.iter().position(|&c| c == 0) {
+        Some(i) => (&bytes[..i], &bytes[i + 1..]),
+        None => (bytes, &[][..]),
+    };
+    let parts = [("a.json", a), ("b.json", b)]
+        .into_iter()
+        .map(|(name, t)| {
+            Ok((
+                std::path::PathBuf::from(name),
+                EvalReport::from_json(&String::from_utf8_lossy(t), name)?,
+            ))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    merge(&parts)
+}
+
+/// A recorded episode read from npz `bytes`, built into a scene (primitive objects only: no data
+/// directory), exported as glTF and its first and last frames drawn at 32 × 24 pixels.
+fn draw_episode(bytes: &[u8]) -> anyhow::Result<usize> {
+    static HAND: std::sync::OnceLock<HandModel> = std::sync::OnceLock::new();
+    let hand = HAND.get_or_init(HandModel::builtin_mano);
+    let record = EpisodeRecord::from_arrays(&ArrayFile::from_bytes(bytes, "fuzz")?)?;
+    let scene = EpisodeScene::build(&record, hand, &Catalogue::builtin(), None)?;
+    let glb = episode_glb(&scene);
+    let camera = Camera::orbit(scene.focus(), 0.55, -1.0, 0.5);
+    for f in [0, record.len() - 1] {
+        render_frame(&scene, f, &camera, 32, 24);
+    }
+    Ok(glb.len())
+}
+
+/// A URDF of 0 to 2,000 links: joints whose parents are earlier links (a tree), any link (cycles
+/// and forests) or missing ones; names that repeat; joint kinds valid and not; origins, axes,
+/// limits and shapes with ordinary and extreme numbers; one time in 64 a chain of 1,000 to 1,099
+/// links (on both sides of the 1,024-link bound).
+fn urdf_tree(rng: &mut Xorshift) -> Vec<u8> {
+    const NUMBERS: [&str; 10] = [
+        "0", "1", "-1", "0.01", "1e308", "-1e308", "NaN", "inf", "1e-320", "x",
+    ];
+    let chain = pick(rng, 64) == 0;
+    let n = if chain {
+        1000 + pick(rng, 100)
+    } else {
+        pick(rng, 64)
+    };
+    let num = |rng: &mut Xorshift| {
+        if pick(rng, 16) == 0 {
+            NUMBERS[pick(rng, NUMBERS.len())].to_string()
+        } else {
+            format!("{:.3}", rng.uniform() - 0.5)
+        }
+    };
+    let triple = |rng: &mut Xorshift| format!("{} {} {}", num(rng), num(rng), num(rng));
+    let odd_num = |rng: &mut Xorshift| {
+        if pick(rng, 16) == 0 {
+            NUMBERS[pick(rng, NUMBERS.len())].to_string()
+        } else {
+            format!("{:.3}", 0.01 + rng.uniform() * 0.02)
+        }
+    };
+    let name = |rng: &mut Xorshift, i: usize| {
+        if pick(rng, 256) == 0 {
+            format!("l{}", pick(rng, n.max(1)))
+        } else {
+            format!("l{i}")
+        }
+    };
+    let odd = |rng: &mut Xorshift, usual: &str| {
+        if pick(rng, 16) == 0 {
+            NUMBERS[pick(rng, NUMBERS.len())].to_string()
+        } else {
+            usual.to_string()
+        }
+    };
+    let mut s = String::from("<robot name=\"fuzz\">\n");
+    for i in 0..n {
+        let geometry = match pick(rng, 16) {
+            0 => format!("<box size=\"{}\"/>", triple(rng)),
+            1 => format!("<mesh filename=\"m{i}.stl\" scale=\"{}\"/>", triple(rng)),
+            2 => String::new(),
+            3..=7 => format!(
+                "<cylinder radius=\"{}\" length=\"{}\"/>",
+                odd_num(rng),
+                odd_num(rng)
+            ),
+            _ => format!("<sphere radius=\"{}\"/>", odd_num(rng)),
+        };
+        let link = name(rng, i);
+        s += &format!(
+            "<link name=\"{link}\"><inertial><mass value=\"{}\"/></inertial><collision><origin xyz=\"{}\" rpy=\"{}\"/><geometry>{geometry}</geometry></collision></link>\n",
+            odd(rng, "0.01"),
+            triple(rng),
+            triple(rng)
+        );
+    }
+    const KINDS: [&str; 7] = [
+        "revolute",
+        "fixed",
+        "prismatic",
+        "continuous",
+        "floating",
+        "planar",
+        "bogus",
+    ];
+    for i in 1..n.max(1) {
+        let parent = match (chain, pick(rng, 32)) {
+            (true, _) => i - 1,
+            (false, 0) => pick(rng, n + 2), // any link, or one that does not exist
+            _ => pick(rng, i),
+        };
+        let child = if pick(rng, 64) == 0 {
+            pick(rng, n + 2)
+        } else {
+            i
+        };
+        let axis = ["0 0 1", "1 0 0", "0 1 0"][pick(rng, 3)];
+        s += &format!(
+            "<joint name=\"j{}\" type=\"{}\"><parent link=\"l{parent}\"/><child link=\"l{child}\"/><origin xyz=\"{}\" rpy=\"{}\"/><axis xyz=\"{}\"/><limit lower=\"{}\" upper=\"{}\"/></joint>\n",
+            if pick(rng, 64) == 0 { pick(rng, i) } else { i },
+            KINDS[if pick(rng, 8) == 0 { pick(rng, KINDS.len()) } else { pick(rng, 3) }],
+            triple(rng),
+            triple(rng),
+            if pick(rng, 16) == 0 { triple(rng) } else { axis.to_string() },
+            odd(rng, "-1"),
+            odd(rng, "1")
+        );
+    }
+    s += "</robot>\n";
+    s.into_bytes()
 }
 
 /// What a fuzzing run found.
@@ -117,7 +496,10 @@ pub const MAX_INPUT_BYTES: usize = 8 << 20;
 /// Fuzzes `parser` with `inputs` mutations of the `corpus` files (contents), seeded by `seed`.
 /// Panics inside the parser are caught and counted; the panic message is not printed.
 pub fn fuzz(parser: Parser, corpus: &[Vec<u8>], inputs: u64, seed: u64) -> FuzzReport {
-    assert!(!corpus.is_empty(), "fuzz needs at least one corpus file");
+    assert!(
+        !corpus.is_empty() || parser.generates_its_inputs(),
+        "fuzz needs at least one corpus file"
+    );
     let mut rng = Xorshift::new(seed);
     let start = Instant::now();
     let hook = std::panic::take_hook();
@@ -132,12 +514,7 @@ pub fn fuzz(parser: Parser, corpus: &[Vec<u8>], inputs: u64, seed: u64) -> FuzzR
         seconds: 0.0,
     };
     for _ in 0..inputs {
-        let base = &corpus[pick(&mut rng, corpus.len())];
-        let input = if parser.zipped() {
-            mutate_zip(base, corpus, parser.text(), &mut rng)
-        } else {
-            mutate(base, corpus, parser.text(), &mut rng)
-        };
+        let input = parser.input(corpus, &mut rng);
         match catch_unwind(AssertUnwindSafe(|| parser.run(&input))) {
             Ok(true) => report.accepted += 1,
             Ok(false) => report.refused += 1,
