@@ -880,7 +880,7 @@ fn causes_of_non_finite_actions_are_named_where_they_enter() {
             "--labels",
             labels.to_str().unwrap(),
         ],
-        &["nan_keypoints.npz", "row 2", "final_ee"],
+        &["nan_keypoints.npz", "row 2", "final_ee (keypoints)"],
     );
     let policy = |name: &str, edit: &dyn Fn(&mut serde_json::Value)| {
         let d = tmp.path().join(name);

@@ -86,7 +86,8 @@ fn the_search_refuses_a_missing_object_and_bad_sizes() {
             value,
         ]);
         let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{flag} {value}: {err}");
+        // A usage error: the parser names the flag and its range.
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {err}");
         assert!(err.contains(expected), "{flag} {value}: {err}");
     }
 }

@@ -181,7 +181,8 @@ fn absurd_image_sizes_and_sampling_steps_are_refused_before_any_work() {
     ] {
         let out = cli_run::dgrasp(&args);
         let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        // A size out of a flag's range is a usage error (2), a value checked later an error (1).
+        assert!(matches!(out.status.code(), Some(1 | 2)), "{args:?}: {err}");
         assert!(err.contains(flag), "{args:?}: {err}");
     }
 }

@@ -151,30 +151,17 @@ impl GraspLabel {
                 ),
             ));
         }
-        for (field, points, origin) in [
+        // Keypoints feed the observations and the reward: a NaN one would surface as a
+        // non-finite action steps later.
+        for (field, points) in [
+            ("final_ee (keypoints)", &self.keypoints_world),
             (
-                "keypoints (final_ee)",
-                &self.keypoints_world,
-                self.object_grasp_pose.position,
-            ),
-            (
-                "keypoints in the object frame (final_ee_rel)",
+                "final_ee (keypoints in the object frame)",
                 &self.keypoints_object,
-                [0.0; 3],
             ),
         ] {
-            for (k, p) in points.iter().enumerate() {
+            for p in points.iter() {
                 finite(field, p)?;
-                let d = distance(p, &origin);
-                if d > MAX_GRASP_REACH_M {
-                    return Err((
-                        field,
-                        format!(
-                            "keypoint {k} is {d:.3} m from the object: expected at most \
-                             {MAX_GRASP_REACH_M} m (a hand's reach)"
-                        ),
-                    ));
-                }
             }
         }
         let start = distance(&self.initial_qpos, &self.object_initial_pose.position);

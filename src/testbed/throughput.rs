@@ -85,7 +85,7 @@ pub fn measure_median(
     threads: usize,
     steps: usize,
     rounds: usize,
-) -> Result<(Throughput, f64, f64), SimError> {
+) -> anyhow::Result<(Throughput, f64, f64)> {
     let mut runs = (0..rounds.max(1))
         .map(|_| measure(model, config, scenario, threads, steps))
         .collect::<Result<Vec<_>, _>>()?;
@@ -107,11 +107,11 @@ pub fn measure(
     scenario: BenchScenario,
     threads: usize,
     steps: usize,
-) -> Result<Throughput, SimError> {
+) -> anyhow::Result<Throughput> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .expect("thread pool");
+        .map_err(|e| anyhow::anyhow!("--threads {threads}: cannot start the thread pool: {e}"))?;
     let mut worlds: Vec<HandWorld> = (0..threads)
         .map(|_| HandWorld::new(model, config.clone()))
         .collect::<Result<_, _>>()?;
