@@ -464,9 +464,14 @@ fn the_report_states_the_seconds_of_hold_it_scores() {
         table.contains("133 observations after the table is lowered: 3.84 s"),
         "{table}"
     );
+    assert!(!table.contains("not the reference's"), "{table}");
     let (short, table) = seconds(&["--set", "task.trail_steps=4"]);
     assert!((short - 2.0 * 13.0 * 0.00222).abs() < 1e-9, "{short}");
     assert!(table.contains(": 0.06 s of hold"), "{table}");
+    assert!(
+        table.contains("0.06 s of hold is not the reference's 3.84 s"),
+        "{table}"
+    );
 }
 
 /// Runs `dgrasp args` under a 4 GiB address-space limit (`ulimit -v`), as a small machine

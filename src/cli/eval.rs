@@ -26,7 +26,7 @@ pub struct EvalArgs {
     policy: PathBuf,
     #[command(flatten)]
     source: LabelSource,
-    /// Evaluate this label only (its index in the file).
+    /// Evaluate this label only (its 0-based index in the file, below the file's label count).
     #[arg(long)]
     label: Option<usize>,
     /// Write the results as JSON to this file.
@@ -109,7 +109,7 @@ pub struct RolloutArgs {
     /// Label file (default: the built-in demo set).
     #[arg(long)]
     labels: Option<PathBuf>,
-    /// Label index in the file.
+    /// Label index in the file (0-based, below the file's label count).
     #[arg(long, default_value_t = 0)]
     label: usize,
     /// Directory for the recorded episode (npz, plus GraspXL's layout).

@@ -52,7 +52,8 @@ pub struct GenerateArgs {
     /// Targets (sequences) per label (1 to 100,000).
     #[arg(long, default_value_t = 1, value_parser = crate::cli::count_in(1, 100000))]
     per_label: usize,
-    /// Seed of the target draws (a label's targets depend only on it and the label).
+    /// Seed of the target draws (any 64-bit whole number; a label's targets depend only on it
+    /// and the label).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Control steps of the motion phase (the reference's evaluation length by default; 1 to 100,000).

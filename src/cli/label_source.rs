@@ -20,7 +20,7 @@ pub struct LabelSource {
     /// collision, dims, mesh}]}`, e.g. one's own OBJ meshes; as for `labels check`).
     #[arg(long)]
     pub objects: Option<PathBuf>,
-    /// Only the labels of this object id.
+    /// Only the labels of this object id (one the label file uses; another is refused).
     #[arg(long)]
     pub object: Option<u32>,
 }

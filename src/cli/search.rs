@@ -27,7 +27,7 @@ pub struct SearchArgs {
     /// Generations of the one controller for all the object's training labels (0: none; 0 to 10,000).
     #[arg(long, default_value_t = 6, value_parser = crate::cli::count_in(0, 10000))]
     object_generations: usize,
-    /// Seed of the search's samples.
+    /// Seed of the search's samples (any 64-bit whole number).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     #[command(flatten)]

@@ -17,7 +17,7 @@ pub struct SynthLabelsArgs {
     /// Accepted grasps per object (1 to 10,000).
     #[arg(long, default_value_t = 8, value_parser = crate::cli::count_in(1, 10000))]
     grasps_per_object: usize,
-    /// Random seed.
+    /// Random seed (any 64-bit whole number).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// A JSON file of extra objects (primitives) to synthesise for.

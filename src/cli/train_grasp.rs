@@ -29,7 +29,7 @@ pub struct TrainGraspArgs {
     envs_per_label: Option<usize>,
     #[command(flatten)]
     threads: Threads,
-    /// Random seed (overrides the config).
+    /// Random seed (overrides the config; any 64-bit whole number).
     #[arg(long)]
     seed: Option<u64>,
     /// A JSON config (same shape as the run dir's `config.json`); default: built-in values.

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 pub struct EpisodeSource {
     /// An episode file or a directory written by `eval --record` / `rollout --record`.
     input: PathBuf,
-    /// In a directory: the episode of this label index (default: the first one).
+    /// In a directory: the episode of this label index (0-based; default: the first one).
     #[arg(long)]
     label: Option<usize>,
     /// Reference data directory (object meshes; default DGRASP_DATA or ../shared/data).

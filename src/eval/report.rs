@@ -229,11 +229,22 @@ impl GraspReport {
             out += &format!("{id:>8} {n:>7} {:>9}\n", "no policy");
         }
         out += &row("total".into(), &self.total);
-        out + &format!(
+        out += &format!(
             "held = no slip in {} observations after the table is lowered: {:.2} s of hold\n",
             self.schedule.scored_observations(),
             self.scored_seconds
-        )
+        );
+        // The reference's schedule scores 3.84 s (133 observations of 28.86 ms); a shorter
+        // hold is a different test, whose success is not the paper's.
+        if self.scored_seconds < REFERENCE_SCORED_SECONDS - 0.01 {
+            out += &format!(
+                "note: {:.2} s of hold is not the reference's {REFERENCE_SCORED_SECONDS} s \
+                 (task.trail_steps, sim.dt × sim.substeps): these successes are not comparable \
+                 with the paper's\n",
+                self.scored_seconds
+            );
+        }
+        out
     }
 
     /// The first label that held, in label order: its index in the file and its object.
@@ -284,6 +295,10 @@ pub enum EvalReport {
     /// Motion synthesis.
     Motion(MotionReport),
 }
+
+/// Seconds of hold the reference's stability test scores (`runner.py`: 133 observations of
+/// 13 × 2.22 ms after the table is lowered).
+pub const REFERENCE_SCORED_SECONDS: f64 = 3.84;
 
 impl EvalReport {
     /// Reads a report written by `eval --json`; errors name the file.
