@@ -670,20 +670,11 @@ fn silent_substitutions_are_refused_where_they_enter() {
 #[test]
 fn merge_parts_with_impossible_shards_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
-    let part = tmp.path().join("part0.json");
-    dgrasp_ok([
-        "eval",
-        "--policy",
-        "gt-pd",
-        "--object",
-        "101",
-        "--shard",
-        "0/2",
-        "--json",
-        part.to_str().unwrap(),
-    ]);
-    let value: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&part).unwrap()).unwrap();
+    // Shard 0 of 2 of `eval --policy gt-pd --object 101` (the fuzzing corpus's part).
+    let value: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string("tests/fuzz_corpus/eval_part_0_of_2.json").unwrap(),
+    )
+    .unwrap();
     let out = tmp.path().join("m.json");
     for (k, (index, count), needle) in [
         (0, (5u64, 2u64), "5/2"),
