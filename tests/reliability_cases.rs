@@ -663,6 +663,15 @@ fn silent_substitutions_are_refused_where_they_enter() {
         &["nan.npz", "qpos", "NaN"],
     );
     assert!(!tmp.path().join("nan.glb").exists());
+    // Outputs that cannot be written are refused before the episodes run.
+    refused(
+        &["eval", "--policy", "gt-pd", "--record", &t("twice.json")],
+        &["twice.json", "cannot create"],
+    );
+    refused(
+        &["eval", "--policy", "gt-pd", "--json", &t("rec")],
+        &["--json", "a directory"],
+    );
 }
 
 /// Merge parts whose shard says what no split can be are refused, not indexed past their end

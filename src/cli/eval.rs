@@ -173,6 +173,17 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         batch: a.batch,
         shard,
     };
+    // Outputs that cannot be written are refused before any episode runs.
+    if let Some(dir) = &a.record {
+        create_dir(dir)?;
+    }
+    if let Some(json) = &a.json {
+        anyhow::ensure!(
+            !json.is_dir(),
+            "--json {}: a directory; expected the path of the report file",
+            json.display()
+        );
+    }
     if a.task == Task::Motion {
         return run_motion(&a, inputs);
     }
@@ -208,10 +219,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes each recorded episode into `dir` as `episode_NNNN.npz` and in GraspXL's layout as
+/// Writes each recorded episode into `dir` (created before the run) as `episode_NNNN.npz` and in GraspXL's layout as
 /// `episode_NNNN.graspxl.npz`.
 fn write_records(dir: &Path, records: &[EpisodeRecord]) -> anyhow::Result<()> {
-    create_dir(dir)?;
     for r in records {
         r.write(&dir.join(format!("episode_{:04}.npz", r.label)))?;
         r.to_graspxl().write_npz(
@@ -270,9 +280,6 @@ fn run_motion(a: &EvalArgs, inputs: EvalInputs) -> anyhow::Result<()> {
         static_grasp: a.static_grasp,
         record: a.record.is_some(),
     };
-    if let Some(dir) = &a.record {
-        create_dir(dir)?;
-    }
     let mut progress: Option<Progress> = None;
     let report = motion_evaluation(
         &request,
