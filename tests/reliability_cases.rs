@@ -518,6 +518,32 @@ fn demo_labels_with(
     p
 }
 
+/// A user mesh object `id` (`name`, `dims` in m, its OBJ at `mesh`) in `dir/NAME.json`, and the
+/// demo labels all moved onto it (collision kind mesh) in `dir/NAME_labels.npz`: the paths.
+fn labels_on_a_mesh_object(
+    dir: &Path,
+    id: u32,
+    name: &str,
+    dims: [f64; 3],
+    mesh: &Path,
+) -> (String, String) {
+    let objects = dir.join(format!("{name}.json"));
+    let o = serde_json::json!({"objects": [
+        {"id": id, "name": name, "mass": 0.2, "collision": "mesh", "dims": dims, "mesh": mesh}
+    ]});
+    std::fs::write(&objects, o.to_string()).unwrap();
+    let labels = demo_labels_with(dir, &format!("{name}_labels.npz"), |f| {
+        for (k, v) in [
+            ("obj_type_stacked", 2.0),
+            ("obj_idx_stacked", f64::from(id)),
+            ("label_object_id", f64::from(id)),
+        ] {
+            f.arrays.get_mut(k).unwrap().data.fill(v);
+        }
+    });
+    (objects.display().to_string(), labels.display().to_string())
+}
+
 /// Values that used to be replaced or passed on silently are refused where they enter: a count
 /// of 0, motion targets no hand reaches, a rotation of 1e300, a key given twice, a NaN episode.
 #[test]
@@ -723,52 +749,31 @@ fn sizes_beyond_memory_are_refused_with_the_figure() {
         &["envs_per_label 10000", "GiB", "ulimit -v"],
     );
     // A 2 m cube mesh object: its 1 mm interpenetration grid is 8 × 10⁹ cells.
+    let cube = dgrasp::data::mesh::TriMesh::cuboid([1.0; 3]);
     let mut obj = String::new();
-    for c in 0..8 {
-        obj += &format!(
-            "v {} {} {}\n",
-            (c & 1) * 2 - 1,
-            (c >> 1 & 1) * 2 - 1,
-            (c >> 2 & 1) * 2 - 1
-        );
+    for v in &cube.vertices {
+        obj += &format!("v {} {} {}\n", v[0], v[1], v[2]);
     }
-    for f in [
-        [1, 3, 4, 2],
-        [5, 6, 8, 7],
-        [1, 2, 6, 5],
-        [3, 7, 8, 4],
-        [1, 5, 7, 3],
-        [2, 4, 8, 6],
-    ] {
-        obj += &format!(
-            "f {} {} {}\nf {} {} {}\n",
-            f[0], f[1], f[2], f[0], f[2], f[3]
-        );
+    for f in &cube.triangles {
+        obj += &format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1);
     }
     std::fs::write(tmp.path().join("cube.obj"), obj).unwrap();
-    let objects = serde_json::json!({"objects": [
-        {"id": 204, "name": "cube", "mass": 0.2, "collision": "mesh", "dims": [2, 2, 2],
-         "mesh": t("cube.obj")}
-    ]});
-    std::fs::write(tmp.path().join("cube.json"), objects.to_string()).unwrap();
-    let labels = demo_labels_with(tmp.path(), "cube_labels.npz", |f| {
-        for (k, v) in [
-            ("obj_type_stacked", 2.0),
-            ("obj_idx_stacked", 204.0),
-            ("label_object_id", 204.0),
-        ] {
-            f.arrays.get_mut(k).unwrap().data.fill(v);
-        }
-    });
+    let (objects, labels) = labels_on_a_mesh_object(
+        tmp.path(),
+        204,
+        "cube",
+        [2.0; 3],
+        &tmp.path().join("cube.obj"),
+    );
     refused_within_4_gib(
         &[
             "eval",
             "--policy",
             "gt-pd",
             "--objects",
-            &t("cube.json"),
+            &objects,
             "--labels",
-            labels.to_str().unwrap(),
+            &labels,
             "--label",
             "0",
         ],
@@ -839,29 +844,22 @@ fn deep_endless_or_huge_inputs_are_refused() {
         .unwrap()
         .set_len(100 << 20)
         .unwrap();
-    let objects = serde_json::json!({"objects": [
-        {"id": 203, "name": "huge", "mass": 0.2, "collision": "mesh", "dims": [0.1, 0.1, 0.1],
-         "mesh": t("huge.obj")}
-    ]});
-    std::fs::write(tmp.path().join("huge.json"), objects.to_string()).unwrap();
-    let labels = demo_labels_with(tmp.path(), "huge_labels.npz", |f| {
-        for (k, v) in [
-            ("obj_type_stacked", 2.0),
-            ("obj_idx_stacked", 203.0),
-            ("label_object_id", 203.0),
-        ] {
-            f.arrays.get_mut(k).unwrap().data.fill(v);
-        }
-    });
+    let (objects, labels) = labels_on_a_mesh_object(
+        tmp.path(),
+        203,
+        "huge",
+        [0.1; 3],
+        &tmp.path().join("huge.obj"),
+    );
     refused(
         &[
             "eval",
             "--policy",
             "gt-pd",
             "--objects",
-            &t("huge.json"),
+            &objects,
             "--labels",
-            labels.to_str().unwrap(),
+            &labels,
         ],
         &["huge.obj", "104857600 bytes", "at most 67108864"],
     );

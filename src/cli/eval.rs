@@ -219,8 +219,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes each recorded episode into `dir` (created before the run) as `episode_NNNN.npz` and in GraspXL's layout as
-/// `episode_NNNN.graspxl.npz`.
+/// Writes each recorded episode into `dir` (created before the run) as `episode_NNNN.npz` and
+/// in GraspXL's layout as `episode_NNNN.graspxl.npz`.
 fn write_records(dir: &Path, records: &[EpisodeRecord]) -> anyhow::Result<()> {
     for r in records {
         r.write(&dir.join(format!("episode_{:04}.npz", r.label)))?;

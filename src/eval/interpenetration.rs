@@ -197,7 +197,7 @@ impl SolidGrid {
         let columns = extent[0] * extent[1];
         crate::memory::ensure_fits(
             &format!(
-                "the interpenetration grid of {file} ({} × {} × {} cells at {} mm)",
+                "its interpenetration grid ({} × {} × {} cells at {} mm)",
                 extent[0],
                 extent[1],
                 extent[2],

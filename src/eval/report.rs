@@ -497,16 +497,17 @@ fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<()> {
     // Every shard index below the count is present once: with as many parts as shards, none is
     // missing (the count may be far beyond what could be listed, so count before listing).
     let count = first.shard.count;
-    if owner.len() != count {
+    let absent = count - owner.len();
+    if absent > 0 {
         let missing: Vec<String> = (0..count)
             .filter(|i| !owner.contains_key(i))
             .take(8)
             .map(|i| format!("{i}/{count}"))
             .collect();
-        let more = count - owner.len() - missing.len();
+        let more = absent - missing.len();
         anyhow::bail!(
             "merge: missing shard{} {}{} of {} (run eval --shard for {}, then merge all the parts)",
-            if count - owner.len() == 1 { "" } else { "s" },
+            if absent == 1 { "" } else { "s" },
             missing.join(", "),
             if more > 0 {
                 format!(" and {more} more")
@@ -514,11 +515,7 @@ fn check_shards(shards: &[(&Path, &ShardPart)]) -> anyhow::Result<()> {
                 String::new()
             },
             count,
-            if count - owner.len() == 1 {
-                "it"
-            } else {
-                "them"
-            }
+            if absent == 1 { "it" } else { "them" }
         );
     }
     Ok(())

@@ -13,6 +13,18 @@ use std::path::Path;
 /// a wrong file, and every pass over the tree grows with it).
 pub const MAX_HAND_LINKS: usize = 1024;
 
+/// Refuses a hand of more than [`MAX_HAND_LINKS`] links (`element` names where they are listed).
+pub fn check_link_count(file: &str, element: &str, links: usize) -> Result<(), HandModelError> {
+    if links > MAX_HAND_LINKS {
+        return Err(HandModelError::new(
+            file,
+            element,
+            format!("{links} links: expected at most {MAX_HAND_LINKS} (the MANO hand has 52)"),
+        ));
+    }
+    Ok(())
+}
+
 /// Generalised coordinates of the reference's MANO hand: the wrist's 3 translations and 3
 /// rotations (x, y, z, roll, pitch, yaw; m and rad), then 15 finger joints × 3 revolute axes (rad),
 /// in the order of `rsc/mano_double/mano.urdf`. Labels, recordings and the simulator speak it.
@@ -269,16 +281,7 @@ impl HandModel {
     /// root, no link with two parents, joints listed parent-before-child, unit axes, ordered
     /// limits, finite numbers, keypoints and contact links naming existing links.
     pub fn validate(&self, file: &str) -> Result<(), HandModelError> {
-        if self.links.len() > MAX_HAND_LINKS {
-            return Err(HandModelError::new(
-                file,
-                "links",
-                format!(
-                    "{} links: expected at most {MAX_HAND_LINKS} (the MANO hand has 52)",
-                    self.links.len()
-                ),
-            ));
-        }
+        check_link_count(file, "links", self.links.len())?;
         let names = self.validate_links(file)?;
         self.validate_tree(file, &names)?;
         for j in &self.joints {

@@ -8,8 +8,8 @@
 //! Keypoints and contact links are not part of URDF: they come from [`HandAnnotations`].
 
 use crate::sim::hand_model::{
-    Collision, ContactLink, HandModel, HandModelError, Inertial, Joint, JointKind, Keypoint, Link,
-    Origin, Shape, MAX_HAND_LINKS,
+    check_link_count, Collision, ContactLink, HandModel, HandModelError, Inertial, Joint,
+    JointKind, Keypoint, Link, Origin, Shape,
 };
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -86,16 +86,8 @@ pub fn parse_urdf(
             _ => {}
         }
     }
-    if links.len() > MAX_HAND_LINKS {
-        return Err(HandModelError::new(
-            file,
-            "robot",
-            format!(
-                "{} links: expected at most {MAX_HAND_LINKS} (the MANO hand has 52)",
-                links.len()
-            ),
-        ));
-    }
+    // Bounded before the tree is walked (a forest of many links would list every root).
+    check_link_count(file, "robot", links.len())?;
     let joints = order_joints_depth_first(joints, &links, file)?;
 
     let child_of: HashMap<&str, &str> = joints
