@@ -6,6 +6,8 @@
 #   iteration, train_seconds, env_steps, train_success, test_success
 # train_seconds counts training only (the evaluations are measurement, not learning).
 # Time-to-hold is the first row with train_success >= 0.8.
+# --eval-every 0: one training run with the config's own iterations (e.g. the label-search
+# recipe, whose search is the whole run), then one evaluation.
 #
 # Usage (from the repository root, after `cargo build --release`):
 #   benches/learn_curve.sh --out runs/curve-cracker --object 2 \
@@ -48,20 +50,36 @@ else
 fi
 BUDGET_S=$(awk -v m="$BUDGET_MIN" 'BEGIN { print m * 60 }')
 # Another evaluation while the budget lasts and the iteration cap (0: none) is not reached.
+ONCE=0
+if [ "$EVERY" = 0 ]; then
+  [ -d "$RUN" ] && { echo "learn_curve.sh: --eval-every 0 trains once; $RUN exists" >&2; exit 2; }
+  ONCE=1
+fi
 while awk -v s="$SPENT" -v b="$BUDGET_S" -v i="$IT" -v m="$MAX_IT" 'BEGIN { exit !(s < b && (m == 0 || i < m)) }'; do
-  IT=$((IT + EVERY))
   T0=$(date +%s.%N)
-  if [ -d "$RUN/checkpoints" ]; then
+  if [ "$ONCE" = 1 ]; then
+    "$BIN" train-grasp --labels "$TRAIN" --object "$OBJECT" --threads "$THREADS" \
+      --set eval_every=0 --out "$RUN" "$@" > "$OUT/train.log" 2>&1
+    IT=$(grep -o '"iteration": *[0-9]*' "$RUN/checkpoints/latest.json" | head -n 1 | grep -o '[0-9]*$')
+  elif [ -d "$RUN/checkpoints" ]; then
+    IT=$((IT + EVERY))
     "$BIN" train-grasp --resume "$RUN" --iterations "$IT" --threads "$THREADS" > "$OUT/train.log" 2>&1
   else
+    IT=$((IT + EVERY))
     "$BIN" train-grasp --labels "$TRAIN" --object "$OBJECT" --iterations "$IT" --threads "$THREADS" \
       --set eval_every=0 --set checkpoint_every="$EVERY" --out "$RUN" "$@" > "$OUT/train.log" 2>&1
   fi
   T1=$(date +%s.%N)
   SPENT=$(awk -v s="$SPENT" -v a="$T0" -v b="$T1" 'BEGIN { printf "%.1f", s + b - a }')
-  # The env_steps column of the last row of metrics.csv (found by its header name).
-  STEPS=$(awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "env_steps") c = i } END { print $c }' "$RUN/metrics.csv")
+  if [ -f "$RUN/metrics.csv" ]; then
+    # The env_steps column of the last row of metrics.csv (found by its header name).
+    STEPS=$(awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "env_steps") c = i } END { print $c }' "$RUN/metrics.csv")
+  else
+    # No PPO iteration ran (a search-only run): the steps its checkpoint counts.
+    STEPS=$(grep -o '"env_steps": *[0-9]*' "$RUN/checkpoints/latest.json" | tail -n 1 | grep -o '[0-9]*$')
+  fi
   TR=$("$BIN" eval --policy "$RUN" --labels "$TRAIN" --object "$OBJECT" --threads "$THREADS" 2>/dev/null | success)
   TE=$("$BIN" eval --policy "$RUN" --labels "$TEST" --object "$OBJECT" --threads "$THREADS" 2>/dev/null | success)
   echo "$IT,$SPENT,$STEPS,$TR,$TE" | tee -a "$CSV"
+  [ "$ONCE" = 1 ] && break
 done

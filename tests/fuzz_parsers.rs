@@ -22,6 +22,7 @@ fn corpus(parser: Parser) -> Vec<Vec<u8>> {
         Parser::ConfigSets => vec![
             "configs/train-grasp.json".into(),
             "configs/train-grasp-anchored.json".into(),
+            "configs/train-grasp-label-search.json".into(),
         ],
         Parser::MergeParts => vec![
             "tests/fuzz_corpus/eval_part_0_of_2.json".into(),

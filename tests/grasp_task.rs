@@ -592,6 +592,7 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
     };
     let residual = BaseResidual {
         base,
+        per_label: vec![],
         finger_bound_rad: 0.05,
         wrist_translation_bound_m: 0.004,
         wrist_rotation_bound_rad: 0.02,
@@ -641,6 +642,87 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
         reference.step(&a).unwrap();
         venv.step(&zeros).unwrap();
         assert_eq!(venv.envs()[0].state().q, reference.envs()[0].state().q);
+    }
+}
+
+/// `task.base_residual.per_label`: each environment acts around the controller of the label
+/// whose keypoints lie nearest its own — a training label's own controller, and for a label
+/// not in the table (here a copy moved 2 mm) the nearest one's — and a zero action is that
+/// controller exactly.
+#[test]
+fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
+    use dgrasp::env::base_controller::BaseController;
+    use dgrasp::env::config::{BaseResidual, ExpertApproach, GraspTaskConfig, LabelBase};
+    use dgrasp::env::grasp_env::{Episode, Start};
+    let controller = |close_step: usize, squeeze: f64| BaseController {
+        close_step,
+        squeeze_rad: [squeeze; 5],
+        wrist_offset_m: [0.0; 3],
+        approach: ExpertApproach::Start,
+        rotation_guidance: 0.0,
+    };
+    let (set, _) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
+    let own = [controller(0, 0.3), controller(0, -0.1)];
+    let residual = BaseResidual {
+        base: controller(50, 0.0),
+        per_label: set.labels[..2]
+            .iter()
+            .zip(own)
+            .map(|(l, c)| LabelBase {
+                keypoints_object: l.keypoints_object.clone(),
+                controller: c,
+            })
+            .collect(),
+        finger_bound_rad: 0.05,
+        wrist_translation_bound_m: 0.004,
+        wrist_rotation_bound_rad: 0.02,
+    };
+    assert!(
+        dgrasp::data::labels::mean_keypoint_distance(
+            &set.labels[0].keypoints_object,
+            &set.labels[1].keypoints_object
+        ) > 0.004,
+        "the two labels' grasps differ"
+    );
+    let moved: Vec<[f64; 3]> = set.labels[1]
+        .keypoints_object
+        .iter()
+        .map(|p| [p[0] + 0.002, p[1], p[2]])
+        .collect();
+    assert_eq!(residual.base_for(&moved), own[1]);
+    assert_eq!(residual.base_for(&set.labels[0].keypoints_object), own[0]);
+    let none = BaseResidual {
+        per_label: vec![],
+        ..residual.clone()
+    };
+    assert_eq!(none.base_for(&moved), none.base);
+    let task = GraspTaskConfig {
+        base_residual: Some(residual),
+        ..Default::default()
+    };
+    let (_, mut venv) = demo_venv(&task, 2, 1, 3);
+    let (_, mut reference) = demo_venv(&GraspTaskConfig::default(), 2, 1, 3);
+    venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
+    reference
+        .reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
+    let zeros = vec![0.0f32; 51];
+    for (i, c) in own.iter().enumerate() {
+        let (env, refe) = (&venv.envs()[i], &reference.envs()[i]);
+        let want = refe.pd_targets(&c.action(refe));
+        let got = env.pd_targets(&zeros);
+        let base = refe.pd_targets(&controller(50, 0.0).action(refe));
+        assert!(
+            got.iter().zip(&base).any(|(a, b)| (a - b).abs() > 0.01),
+            "label {i} acts around its own controller, not the shared base"
+        );
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-9,
+                "label {i}, coordinate {k}: {a} vs {b}"
+            );
+        }
     }
 }
 

@@ -91,3 +91,96 @@ fn the_search_refuses_a_missing_object_and_bad_sizes() {
         assert!(err.contains(expected), "{flag} {value}: {err}");
     }
 }
+
+/// The label-search recipe (`configs/train-grasp-label-search.json`): its search is the one
+/// `dgrasp search` runs (the same seed finds the same controllers: the run's own action mapping
+/// around a base does not leak into the candidates' episodes), and the run, evaluated on its
+/// training labels, holds exactly the labels its search held.
+#[test]
+fn the_label_search_run_serves_what_its_search_found() {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("search.json");
+    let run = tmp.path().join("run");
+    let eval = tmp.path().join("eval.json");
+    let demo = "assets/labels/demo_labels.npz";
+    dgrasp_ok([
+        "search",
+        "--labels",
+        demo,
+        "--object",
+        "102",
+        "--population",
+        "4",
+        "--elite",
+        "1",
+        "--label-generations",
+        "1",
+        "--object-generations",
+        "0",
+        "--threads",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    dgrasp_ok([
+        "train-grasp",
+        "--config",
+        "configs/train-grasp-label-search.json",
+        "--labels",
+        demo,
+        "--object",
+        "102",
+        "--set",
+        "base_search.population=4",
+        "--set",
+        "base_search.elite=1",
+        "--threads",
+        "2",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    dgrasp_ok([
+        "eval",
+        "--policy",
+        run.to_str().unwrap(),
+        "--labels",
+        demo,
+        "--object",
+        "102",
+        "--threads",
+        "2",
+        "--json",
+        eval.to_str().unwrap(),
+    ]);
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let (search, cfg, eval) = (read(&json), read(&run.join("config.json")), read(&eval));
+    let found: Vec<&serde_json::Value> = search["per_label"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| &s["controller"])
+        .collect();
+    let served: Vec<&serde_json::Value> = cfg["task"]["base_residual"]["per_label"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| &b["controller"])
+        .collect();
+    assert_eq!(served, found);
+    let held = |v: &serde_json::Value, key: &str, flag: &str| -> Vec<bool> {
+        v[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s[flag].as_bool().unwrap())
+            .collect()
+    };
+    let by_search = held(&search, "per_label", "held");
+    assert!(
+        by_search.iter().any(|&h| h),
+        "some label holds: the test can tell"
+    );
+    assert_eq!(held(&eval, "per_label", "success"), by_search);
+}

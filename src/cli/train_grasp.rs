@@ -32,7 +32,13 @@ pub struct TrainGraspArgs {
     /// Random seed (overrides the config; any 64-bit whole number).
     #[arg(long)]
     seed: Option<u64>,
-    /// A JSON config (same shape as the run dir's `config.json`); default: built-in values.
+    /// A JSON config (same shape as the run dir's `config.json`); default: built-in values, the
+    /// reference's recipe (PPO, ~1.2 × 10⁸ env steps an object in the paper). Presets:
+    /// `configs/train-grasp-label-search.json` searches each training label its own base
+    /// controller in the simulator and serves an unseen label its nearest label's (no PPO;
+    /// 3–5 minutes an object at 2 threads); `configs/train-grasp-anchored.json` fits one base
+    /// controller to the object and trains PPO on a bounded residual around it
+    /// (`docs/RESULTS.md`, "The ceiling test").
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override one config value, e.g. `--set ppo.learning_rate=0.001` (repeatable).

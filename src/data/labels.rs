@@ -14,6 +14,19 @@ pub const NUM_KEYPOINTS: usize = 21;
 /// Number of contact links in a label.
 pub const NUM_CONTACT_LINKS: usize = 16;
 
+/// Mean distance (m) between two labels' keypoints, point by point (e.g. both in their object's
+/// frame): how far apart two grasps of one object lie.
+pub fn mean_keypoint_distance(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+    let n = a.len().min(b.len()).max(1);
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .sum::<f64>()
+        / n as f64
+}
+
 /// The object a label refers to.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LabelObject {

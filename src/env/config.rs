@@ -175,8 +175,14 @@ pub enum InitialFingers {
 /// moves a target further than its bound from it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BaseResidual {
-    /// The base controller (fitted per object by `dgrasp search`).
+    /// The base controller (fitted per object by `dgrasp search`); the base of every label when
+    /// `per_label` is empty.
     pub base: BaseController,
+    /// Base controllers found label by label (`base_search.per_label`): an environment's base
+    /// is the one whose label's keypoints lie nearest its own ([`Self::base_for`]); empty: `base`
+    /// for every label.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_label: Vec<LabelBase>,
     /// Largest change of a finger PD target (rad).
     pub finger_bound_rad: f64,
     /// Largest change of a wrist translation target (m).
@@ -185,7 +191,36 @@ pub struct BaseResidual {
     pub wrist_rotation_bound_rad: f64,
 }
 
+/// One training label's own base controller and where that label's keypoints lie.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabelBase {
+    /// The label's 21 keypoints at the grasp in the object frame (m).
+    pub keypoints_object: Vec<[f64; 3]>,
+    /// The controller the per-label search found for it.
+    pub controller: BaseController,
+}
+
 impl BaseResidual {
+    /// The base controller of a label whose keypoints (object frame, m) are
+    /// `keypoints_object`: that of the [`LabelBase`] whose keypoints lie nearest (mean
+    /// distance; a training label's own), or `base` without per-label controllers.
+    pub fn base_for(&self, keypoints_object: &[[f64; 3]]) -> BaseController {
+        self.per_label
+            .iter()
+            .map(|b| {
+                (
+                    crate::data::labels::mean_keypoint_distance(
+                        &b.keypoints_object,
+                        keypoints_object,
+                    ),
+                    b.controller,
+                )
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map_or(self.base, |(_, c)| c)
+    }
+
     /// The bound of coordinate `k` (0–2 wrist translation, 3–5 wrist rotation, then fingers).
     pub fn bound(&self, k: usize) -> f64 {
         match k {
@@ -272,6 +307,25 @@ impl Default for GraspTaskConfig {
     }
 }
 
+/// Checks a base controller's numbers; the error names `key` and the field.
+fn check_base_controller(key: &str, c: &BaseController) -> Result<(), String> {
+    use crate::sim::config::{check_count, check_range};
+    check_count(&format!("{key}.close_step"), c.close_step, 0, 100_000)?;
+    for v in &c.squeeze_rad {
+        check_range(&format!("{key}.squeeze_rad"), *v, -1.0, 1.0, "rad")?;
+    }
+    for v in &c.wrist_offset_m {
+        check_range(&format!("{key}.wrist_offset_m"), *v, -1.0, 1.0, "m")?;
+    }
+    check_range(
+        &format!("{key}.rotation_guidance"),
+        c.rotation_guidance,
+        0.0,
+        1.0,
+        "",
+    )
+}
+
 impl GraspTaskConfig {
     /// Checks every setting against its meaningful range; the error names the key (`task.…`).
     pub fn validate(&self) -> Result<(), String> {
@@ -336,25 +390,20 @@ impl GraspTaskConfig {
                 1.0,
                 "rad",
             )?;
-            check_count(
-                "task.base_residual.base.close_step",
-                r.base.close_step,
-                0,
-                100_000,
-            )?;
-            for (key, v) in r
-                .base
-                .squeeze_rad
-                .iter()
-                .chain(&r.base.wrist_offset_m)
-                .enumerate()
-            {
-                let name = if key < 5 {
-                    "task.base_residual.base.squeeze_rad"
-                } else {
-                    "task.base_residual.base.wrist_offset_m"
-                };
-                check_range(name, *v, -1.0, 1.0, "")?;
+            check_base_controller("task.base_residual.base", &r.base)?;
+            for (i, b) in r.per_label.iter().enumerate() {
+                let key = format!("task.base_residual.per_label[{i}]");
+                check_base_controller(&format!("{key}.controller"), &b.controller)?;
+                if b.keypoints_object.len() != crate::data::labels::NUM_KEYPOINTS {
+                    return Err(format!(
+                        "{key}.keypoints_object: expected {} keypoints, got {}",
+                        crate::data::labels::NUM_KEYPOINTS,
+                        b.keypoints_object.len()
+                    ));
+                }
+                for p in b.keypoints_object.iter().flatten() {
+                    check_range(&format!("{key}.keypoints_object"), *p, -10.0, 10.0, "m")?;
+                }
             }
         }
         let m = &self.motion;

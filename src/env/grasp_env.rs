@@ -207,6 +207,9 @@ pub struct GraspEnv {
     rng: Xorshift,
     /// The phase the last step was taken in (grasp before the first).
     last_step_phase: Phase,
+    /// With `task.base_residual`, this label's base controller
+    /// ([`BaseResidual::base_for`]).
+    residual_base: Option<BaseController>,
 }
 
 impl GraspEnv {
@@ -225,6 +228,10 @@ impl GraspEnv {
         let goal = GraspGoal::from_label(&label);
         let impulse_scale = config.impulse_reference_dt / world.config().dt;
         let state = TaskState::read(&world, &goal, Vector3::zeros(), impulse_scale);
+        let residual_base = config
+            .base_residual
+            .as_ref()
+            .map(|r| r.base_for(&label.keypoints_object));
         let mut env = Self {
             action_std: config.action_std(),
             world,
@@ -246,6 +253,7 @@ impl GraspEnv {
             episode: Episode::Training,
             rng,
             last_step_phase: Phase::Grasp,
+            residual_base,
             label,
         };
         env.place_at_approach(false)?;
@@ -527,10 +535,11 @@ impl GraspEnv {
         })
     }
 
-    /// The action (in units of the action scale) that puts the PD targets at `r`'s base
-    /// controller's plus `bound · tanh(policy)`.
+    /// The action (in units of the action scale) that puts the PD targets at this label's base
+    /// controller's (of `r`) plus `bound · tanh(policy)`.
     fn around_base(&self, r: &BaseResidual, policy: &[f32]) -> Vec<f32> {
-        let mut a = r.base.action(self);
+        let base = self.residual_base.unwrap_or(r.base);
+        let mut a = base.action(self);
         for (k, (v, p)) in a.iter_mut().zip(policy).enumerate() {
             *v += (r.bound(k) * (*p as f64).tanh() / self.action_std[k]) as f32;
         }

@@ -318,4 +318,30 @@ mod tests {
                 .expect("configs/train-grasp.json parses as a train-grasp config");
         assert_eq!(shipped, TrainConfig::default());
     }
+
+    /// The label-search preset is the built-in settings with its recipe's keys only: a change of
+    /// the defaults cannot leave it behind unnoticed.
+    #[test]
+    fn the_label_search_preset_differs_from_the_defaults_by_its_recipe_only() {
+        let preset: TrainConfig =
+            serde_json::from_str(include_str!("../../configs/train-grasp-label-search.json"))
+                .expect("configs/train-grasp-label-search.json parses as a train-grasp config");
+        preset.validate().unwrap();
+        assert!(preset.base_search.per_label && preset.base_search.generations > 0);
+        assert_eq!(preset.iterations, 0);
+        assert_eq!(preset.ppo.actor_output_gain, 0.0);
+        let mut recipe = TrainConfig {
+            iterations: preset.iterations,
+            checkpoint_every: preset.checkpoint_every,
+            eval_every: preset.eval_every,
+            base_search: preset.base_search.clone(),
+            envs_per_label: preset.envs_per_label,
+            ppo: preset.ppo.clone(),
+            ..TrainConfig::default()
+        };
+        recipe.task.base_residual = preset.task.base_residual.clone();
+        recipe.task.test_phase_in_training = preset.task.test_phase_in_training;
+        recipe.task.reward.hold = preset.task.reward.hold;
+        assert_eq!(preset, recipe);
+    }
 }

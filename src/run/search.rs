@@ -11,8 +11,9 @@
 //!   whose keypoints (object frame) lie closest to its own.
 
 use crate::data::episode::EpisodeRecord;
-use crate::data::labels::GraspLabel;
+use crate::data::labels::{mean_keypoint_distance, GraspLabel};
 use crate::env::base_controller::{BaseController, BASE_PARAMETERS, FINGERS};
+use crate::env::config::LabelBase;
 use crate::eval::grasp_test::{GraspTestResult, StabilityProtocol};
 use crate::eval::runner::{grasp_stability, Controller};
 use crate::rl::cem::Cem;
@@ -159,7 +160,7 @@ pub fn search_score(result: &GraspTestResult, protocol: &StabilityProtocol) -> f
 
 /// The search's context: the settings, the hand, the schedule.
 struct Episodes<'a> {
-    cfg: &'a TrainConfig,
+    cfg: TrainConfig,
     model: HandModel,
     protocol: StabilityProtocol,
     data: Option<&'a Path>,
@@ -168,12 +169,15 @@ struct Episodes<'a> {
 
 impl<'a> Episodes<'a> {
     /// The episodes of `cfg` (its physics, task and stability-test schedule), meshes from
-    /// `data`, on `threads` threads.
-    fn new(cfg: &'a TrainConfig, data: Option<&'a Path>, threads: usize) -> anyhow::Result<Self> {
+    /// `data`, on `threads` threads. The candidates act directly: a run's
+    /// `task.base_residual` (the policy's mapping around the base it is searching) is left out.
+    fn new(cfg: &TrainConfig, data: Option<&'a Path>, threads: usize) -> anyhow::Result<Self> {
+        let mut cfg = cfg.clone();
+        cfg.task.base_residual = None;
         Ok(Self {
+            protocol: cfg.stability_protocol()?,
             cfg,
             model: HandModel::builtin_mano(),
-            protocol: cfg.stability_protocol()?,
             data,
             threads,
         })
@@ -295,6 +299,9 @@ pub struct BaseSearch {
     pub population: usize,
     /// Candidates the mean and spread are refitted to.
     pub elite: usize,
+    /// Search every label for its own controller (`task.base_residual.per_label`; each
+    /// environment then acts around its nearest label's) instead of one for all of them.
+    pub per_label: bool,
 }
 
 impl Default for BaseSearch {
@@ -303,6 +310,7 @@ impl Default for BaseSearch {
             generations: 0,
             population: 16,
             elite: 4,
+            per_label: false,
         }
     }
 }
@@ -341,6 +349,49 @@ pub struct ObjectFit {
     pub env_steps: u64,
     /// Wall-clock seconds it took.
     pub seconds: f64,
+}
+
+/// What the per-label search of a training run found.
+#[derive(Clone, Debug)]
+pub struct LabelFit {
+    /// Each label's controller and its keypoints, in `labels`' order.
+    pub per_label: Vec<LabelBase>,
+    /// Labels some controller held.
+    pub held: usize,
+    /// Environment steps the search took.
+    pub env_steps: u64,
+    /// Wall-clock seconds it took.
+    pub seconds: f64,
+}
+
+/// Fits every label of `labels` its own base controller ([`search_labels`], `search`'s sizes),
+/// scored by the stability test with `cfg`'s settings, physics and schedule.
+pub fn fit_label_controllers(
+    cfg: &TrainConfig,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    threads: usize,
+    search: &BaseSearch,
+    log: &mut dyn FnMut(&str),
+) -> anyhow::Result<LabelFit> {
+    let clock = Instant::now();
+    let ctx = Episodes::new(cfg, data, threads)?;
+    let index: Vec<usize> = (0..labels.len()).collect();
+    let (found, env_steps) =
+        search_labels(&ctx, labels, &index, search, &mut Rng::new(cfg.seed), log)?;
+    Ok(LabelFit {
+        held: found.iter().filter(|s| s.held).count(),
+        per_label: labels
+            .iter()
+            .zip(&found)
+            .map(|(l, s)| LabelBase {
+                keypoints_object: l.keypoints_object.clone(),
+                controller: s.controller,
+            })
+            .collect(),
+        env_steps,
+        seconds: clock.elapsed().as_secs_f64(),
+    })
 }
 
 /// Fits one base controller to all of `labels` (mean [`search_score`] over them) by `search`'s
@@ -414,21 +465,78 @@ fn fit_object(
     })
 }
 
-/// Mean distance (m) between two labels' 21 keypoints in their object's frame.
-fn keypoint_distance(a: &GraspLabel, b: &GraspLabel) -> f64 {
-    let n = a
-        .keypoints_object
-        .len()
-        .min(b.keypoints_object.len())
-        .max(1);
-    a.keypoints_object
+/// Searches every label of `train` (file indices `index`) for its own controller: `sizes`'
+/// generations of the cross-entropy method from the start controller, each label's population
+/// in one batch of environments, a label leaving the search once it holds. Returns each label's
+/// best and the environment steps taken.
+fn search_labels(
+    ctx: &Episodes,
+    train: &[GraspLabel],
+    index: &[usize],
+    sizes: &BaseSearch,
+    rng: &mut Rng,
+    log: &mut dyn FnMut(&str),
+) -> anyhow::Result<(Vec<LabelSearch>, u64)> {
+    let clock = Instant::now();
+    let space = search_space(ctx.protocol.grasp_steps);
+    let start = ctx.controllers([&space.mean])[0];
+    let p = sizes.population;
+    let mut searches: Vec<Cem> = vec![space; train.len()];
+    let mut per_label: Vec<LabelSearch> = index
         .iter()
-        .zip(&b.keypoints_object)
-        .map(|(p, q)| {
-            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        .map(|&label| LabelSearch {
+            label,
+            held: false,
+            score: f64::NEG_INFINITY,
+            controller: start,
+            held_at_generation: None,
+            env_steps_to_hold: None,
         })
-        .sum::<f64>()
-        / n as f64
+        .collect();
+    let mut env_steps = 0u64;
+    for generation in 0..sizes.generations {
+        // Labels already held are done: only the others get a population.
+        let open: Vec<usize> = (0..train.len()).filter(|&k| !per_label[k].held).collect();
+        if open.is_empty() {
+            break;
+        }
+        let candidates: Vec<Vec<Vec<f64>>> =
+            open.iter().map(|&k| searches[k].sample(p, rng)).collect();
+        let controllers = ctx.controllers(candidates.iter().flatten());
+        let batch: Vec<GraspLabel> = open
+            .iter()
+            .flat_map(|&k| std::iter::repeat_n(train[k].clone(), p))
+            .collect();
+        let results = ctx.run(&batch, &controllers)?;
+        env_steps += batch.len() as u64 * ctx.steps();
+        for (j, &k) in open.iter().enumerate() {
+            let scores: Vec<f64> = results[j * p..(j + 1) * p]
+                .iter()
+                .map(|r| search_score(r, &ctx.protocol))
+                .collect();
+            let s = &mut per_label[k];
+            for (i, &score) in scores.iter().enumerate() {
+                if score > s.score {
+                    s.score = score;
+                    s.controller = controllers[j * p + i];
+                }
+                if score >= 2.0 && !s.held {
+                    s.held = true;
+                    s.held_at_generation = Some(generation);
+                    s.env_steps_to_hold = Some((generation as u64 + 1) * p as u64 * ctx.steps());
+                }
+            }
+            searches[k].update(&candidates[j], &scores, sizes.elite);
+        }
+        let held = per_label.iter().filter(|s| s.held).count();
+        log(&format!(
+            "per label, generation {generation}: {held}/{} held, {:.2} M env steps, {:.0} s",
+            train.len(),
+            env_steps as f64 * 1e-6,
+            clock.elapsed().as_secs_f64()
+        ));
+    }
+    Ok((per_label, env_steps))
 }
 
 /// Runs the search of `req`; `log` receives one line per generation.
@@ -477,63 +585,14 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
     let clock = Instant::now();
     let mut rng = Rng::new(req.seed);
     let p = req.population;
-    let mut searches: Vec<Cem> = vec![space.clone(); train.len()];
-    let mut per_label: Vec<LabelSearch> = train_index
-        .iter()
-        .map(|&label| LabelSearch {
-            label,
-            held: false,
-            score: f64::NEG_INFINITY,
-            controller: start,
-            held_at_generation: None,
-            env_steps_to_hold: None,
-        })
-        .collect();
-    let mut per_label_env_steps = 0u64;
-    for generation in 0..req.label_generations {
-        // Labels already held are done: only the others get a population.
-        let open: Vec<usize> = (0..train.len()).filter(|&k| !per_label[k].held).collect();
-        if open.is_empty() {
-            break;
-        }
-        let candidates: Vec<Vec<Vec<f64>>> = open
-            .iter()
-            .map(|&k| searches[k].sample(p, &mut rng))
-            .collect();
-        let controllers = ctx.controllers(candidates.iter().flatten());
-        let batch: Vec<GraspLabel> = open
-            .iter()
-            .flat_map(|&k| std::iter::repeat_n(train[k].clone(), p))
-            .collect();
-        let results = ctx.run(&batch, &controllers)?;
-        per_label_env_steps += batch.len() as u64 * ctx.steps();
-        for (j, &k) in open.iter().enumerate() {
-            let scores: Vec<f64> = results[j * p..(j + 1) * p]
-                .iter()
-                .map(|r| search_score(r, &ctx.protocol))
-                .collect();
-            let s = &mut per_label[k];
-            for (i, &score) in scores.iter().enumerate() {
-                if score > s.score {
-                    s.score = score;
-                    s.controller = controllers[j * p + i];
-                }
-                if score >= 2.0 && !s.held {
-                    s.held = true;
-                    s.held_at_generation = Some(generation);
-                    s.env_steps_to_hold = Some((generation as u64 + 1) * p as u64 * ctx.steps());
-                }
-            }
-            searches[k].update(&candidates[j], &scores, req.elite);
-        }
-        let held = per_label.iter().filter(|s| s.held).count();
-        log(&format!(
-            "per label, generation {generation}: {held}/{} held, {:.2} M env steps, {:.0} s",
-            train.len(),
-            per_label_env_steps as f64 * 1e-6,
-            clock.elapsed().as_secs_f64()
-        ));
-    }
+    let sizes = BaseSearch {
+        generations: req.label_generations,
+        population: p,
+        elite: req.elite,
+        per_label: true,
+    };
+    let (per_label, per_label_env_steps) =
+        search_labels(&ctx, &train, &train_index, &sizes, &mut rng, log)?;
     let per_label_seconds = clock.elapsed().as_secs_f64();
     if let Some(dir) = &req.record {
         std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
@@ -555,6 +614,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
             generations: req.object_generations,
             population: p,
             elite: req.elite,
+            per_label: false,
         };
         Some(fit_object(&ctx, &train, &search, &mut rng, log)?)
     } else {
@@ -578,7 +638,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
                 .map(|t| {
                     let closest = train
                         .iter()
-                        .map(|a| keypoint_distance(t, a))
+                        .map(|a| mean_keypoint_distance(&t.keypoints_object, &a.keypoints_object))
                         .zip(&per_label)
                         .min_by(|a, b| a.0.total_cmp(&b.0));
                     closest.map_or(start, |(_, s)| s.controller)

@@ -30,7 +30,7 @@ use crate::run::labels::load_labels;
 use crate::run::metrics::{truncate_csv, IterationMetrics};
 use crate::run::policy::{load_policy, MOTION_POLICY_FILE};
 use crate::run::run_dir::{newest_checkpoint, RunInputs, RunLock};
-use crate::run::search::fit_base_controller;
+use crate::run::search::{fit_base_controller, fit_label_controllers};
 use crate::run::tensorboard::EventWriter;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
@@ -122,7 +122,32 @@ impl Trainer {
         )?;
         let mut cfg = cfg;
         let mut search_env_steps = 0;
-        if matches!(start, Start::Fresh { .. }) && cfg.base_search.generations > 0 {
+        if matches!(start, Start::Fresh { .. })
+            && cfg.base_search.generations > 0
+            && cfg.base_search.per_label
+        {
+            let fit = fit_label_controllers(
+                &cfg,
+                &labels,
+                data_dir.as_deref(),
+                threads,
+                &cfg.base_search,
+                &mut |line| eprintln!("{line}"),
+            )?;
+            eprintln!(
+                "base search: {}/{} labels held by their own controller, {:.2} M env steps, {:.0} s",
+                fit.held,
+                labels.len(),
+                fit.env_steps as f64 * 1e-6,
+                fit.seconds
+            );
+            if let Some(r) = &mut cfg.task.base_residual {
+                r.per_label = fit.per_label;
+            }
+            search_env_steps = fit.env_steps;
+            // The run's config is the fitted one: evaluation and a resume use these bases.
+            write_json_atomic(&dir.join("config.json"), &cfg)?;
+        } else if matches!(start, Start::Fresh { .. }) && cfg.base_search.generations > 0 {
             let fit = fit_base_controller(
                 &cfg,
                 &labels,
