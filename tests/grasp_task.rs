@@ -647,8 +647,8 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
 
 /// `task.base_residual.per_label`: each environment acts around the controller of the label
 /// whose keypoints lie nearest its own — a training label's own controller, and for a label
-/// not in the table (here a copy moved 2 mm) the nearest one's — and a zero action is that
-/// controller exactly.
+/// not in the table (here a copy moved 2 mm) the nearest one's that held — and a zero action is
+/// that controller exactly.
 #[test]
 fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
     use dgrasp::env::base_controller::BaseController;
@@ -671,6 +671,7 @@ fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
             .map(|(l, c)| LabelBase {
                 keypoints_object: l.keypoints_object.clone(),
                 controller: c,
+                held: true,
             })
             .collect(),
         finger_bound_rad: 0.05,
@@ -696,6 +697,14 @@ fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
         ..residual.clone()
     };
     assert_eq!(none.base_for(&moved), none.base);
+    // A controller that did not hold its label serves that label only: a label near it gets the
+    // nearest controller that held; with none held, the nearest.
+    let mut unheld = residual.clone();
+    unheld.per_label[1].held = false;
+    assert_eq!(unheld.base_for(&moved), own[0]);
+    assert_eq!(unheld.base_for(&set.labels[1].keypoints_object), own[1]);
+    unheld.per_label[0].held = false;
+    assert_eq!(unheld.base_for(&moved), own[1]);
     let task = GraspTaskConfig {
         base_residual: Some(residual),
         ..Default::default()

@@ -97,8 +97,13 @@ pub fn run(a: SearchArgs) -> anyhow::Result<()> {
         report.object_seconds
     );
     println!(
-        "  nearest training label's controller: test {}",
+        "  nearest held training label's controller: test {}",
         fmt(&report.nearest_label_test)
+    );
+    println!(
+        "  leave one out (training labels served from the others): nearest {}, nearest held {}",
+        fmt(&Some(report.leave_one_out_nearest.clone())),
+        fmt(&Some(report.leave_one_out_nearest_held.clone()))
     );
     if let Some(path) = &a.json {
         crate::io::json::write_json_atomic(path, &report)?;

@@ -199,26 +199,45 @@ pub struct LabelBase {
     pub keypoints_object: Vec<[f64; 3]>,
     /// The controller the per-label search found for it.
     pub controller: BaseController,
+    /// Whether that controller held the label through the stability test (absent: held).
+    #[serde(default = "held_by_default")]
+    pub held: bool,
+}
+
+fn held_by_default() -> bool {
+    true
+}
+
+/// Mean keypoint distance (m) below which a label counts as a table entry's own label.
+const OWN_LABEL_M: f64 = 1e-4;
+
+impl LabelBase {
+    /// The controller `table` serves a label whose keypoints (object frame, m) are
+    /// `keypoints_object`: a training label's own entry's; for another label, that of the nearest
+    /// entry (mean keypoint distance) whose controller held its label, or of the nearest entry
+    /// when none held; None for an empty table.
+    pub fn serve(table: &[LabelBase], keypoints_object: &[[f64; 3]]) -> Option<BaseController> {
+        use crate::data::labels::mean_keypoint_distance;
+        let distances: Vec<f64> = table
+            .iter()
+            .map(|b| mean_keypoint_distance(&b.keypoints_object, keypoints_object))
+            .collect();
+        let nearest = |held_only: bool| {
+            (0..table.len())
+                .filter(|&i| !held_only || table[i].held || distances[i] < OWN_LABEL_M)
+                .min_by(|&a, &b| distances[a].total_cmp(&distances[b]))
+        };
+        nearest(true)
+            .or_else(|| nearest(false))
+            .map(|i| table[i].controller)
+    }
 }
 
 impl BaseResidual {
     /// The base controller of a label whose keypoints (object frame, m) are
-    /// `keypoints_object`: that of the [`LabelBase`] whose keypoints lie nearest (mean
-    /// distance; a training label's own), or `base` without per-label controllers.
+    /// `keypoints_object`: the per-label table's ([`LabelBase::serve`]), or `base` without one.
     pub fn base_for(&self, keypoints_object: &[[f64; 3]]) -> BaseController {
-        self.per_label
-            .iter()
-            .map(|b| {
-                (
-                    crate::data::labels::mean_keypoint_distance(
-                        &b.keypoints_object,
-                        keypoints_object,
-                    ),
-                    b.controller,
-                )
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map_or(self.base, |(_, c)| c)
+        LabelBase::serve(&self.per_label, keypoints_object).unwrap_or(self.base)
     }
 
     /// The bound of coordinate `k` (0–2 wrist translation, 3–5 wrist rotation, then fingers).

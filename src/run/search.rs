@@ -7,11 +7,12 @@
 //!   some controller holds bounds what any learner of this controller family reaches there;
 //! - **per object**: one controller for all training labels (the mean score over them), then
 //!   run on the test labels — a controller that needs nothing of an unseen label but the label;
-//! - **nearest label**: each test label run with the controller found for the training label
-//!   whose keypoints (object frame) lie closest to its own.
+//! - **nearest label**: each test label run with the controller a label-search policy serves it
+//!   (that of the nearest training label, keypoints in the object frame, whose controller held);
+//!   and, on the training labels alone, the same rule with each label's own entry left out.
 
 use crate::data::episode::EpisodeRecord;
-use crate::data::labels::{mean_keypoint_distance, GraspLabel};
+use crate::data::labels::GraspLabel;
 use crate::env::base_controller::{BaseController, BASE_PARAMETERS, FINGERS};
 use crate::env::config::LabelBase;
 use crate::eval::grasp_test::{GraspTestResult, StabilityProtocol};
@@ -137,8 +138,16 @@ pub struct SearchReport {
     pub object_env_steps: u64,
     /// Wall-clock seconds of the per-object search.
     pub object_seconds: f64,
-    /// Test labels run with their nearest training label's controller.
+    /// Test labels run with the controller the label-search policy serves them
+    /// ([`LabelBase::serve`]: the nearest training label's that held).
     pub nearest_label_test: Option<SetScore>,
+    /// Each training label run with the controller the others' table serves it (its own entry
+    /// left out), by the nearest other label whatever it held: how the serving rule generalises,
+    /// measured on training labels only.
+    pub leave_one_out_nearest: SetScore,
+    /// The same, by the nearest other label whose controller held ([`LabelBase::serve`], the
+    /// rule a label-search policy uses).
+    pub leave_one_out_nearest_held: SetScore,
 }
 
 /// The stability-test score a search maximises: 2 for a label held, else the share of the
@@ -381,17 +390,24 @@ pub fn fit_label_controllers(
         search_labels(&ctx, labels, &index, search, &mut Rng::new(cfg.seed), log)?;
     Ok(LabelFit {
         held: found.iter().filter(|s| s.held).count(),
-        per_label: labels
-            .iter()
-            .zip(&found)
-            .map(|(l, s)| LabelBase {
-                keypoints_object: l.keypoints_object.clone(),
-                controller: s.controller,
-            })
-            .collect(),
+        per_label: label_table(labels, &found),
         env_steps,
         seconds: clock.elapsed().as_secs_f64(),
     })
+}
+
+/// The per-label table of `labels` and their searches (in the same order): what a label-search
+/// policy serves from.
+fn label_table(labels: &[GraspLabel], found: &[LabelSearch]) -> Vec<LabelBase> {
+    labels
+        .iter()
+        .zip(found)
+        .map(|(l, s)| LabelBase {
+            keypoints_object: l.keypoints_object.clone(),
+            controller: s.controller,
+            held: s.held,
+        })
+        .collect()
 }
 
 /// Fits one base controller to all of `labels` (mean [`search_score`] over them) by `search`'s
@@ -633,21 +649,35 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
                 Some(c) => Some(ctx.score_set(l, idx, &vec![c; l.len()])?),
                 None => None,
             };
+            let table = label_table(&train, &per_label);
             let nearest: Vec<BaseController> = l
                 .iter()
-                .map(|t| {
-                    let closest = train
-                        .iter()
-                        .map(|a| mean_keypoint_distance(&t.keypoints_object, &a.keypoints_object))
-                        .zip(&per_label)
-                        .min_by(|a, b| a.0.total_cmp(&b.0));
-                    closest.map_or(start, |(_, s)| s.controller)
-                })
+                .map(|t| LabelBase::serve(&table, &t.keypoints_object).unwrap_or(start))
                 .collect();
             (object_test, Some(ctx.score_set(l, idx, &nearest)?))
         }
         (None, _) => (None, None),
     };
+    let table = label_table(&train, &per_label);
+    let leave_one_out = |held_only: bool| -> anyhow::Result<SetScore> {
+        let served: Vec<BaseController> = (0..train.len())
+            .map(|k| {
+                let others: Vec<LabelBase> = table
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, _)| i != k)
+                    .map(|(_, b)| LabelBase {
+                        held: b.held || !held_only,
+                        ..b.clone()
+                    })
+                    .collect();
+                LabelBase::serve(&others, &train[k].keypoints_object).unwrap_or(start)
+            })
+            .collect();
+        ctx.score_set(&train, &train_index, &served)
+    };
+    let leave_one_out_nearest = leave_one_out(false)?;
+    let leave_one_out_nearest_held = leave_one_out(true)?;
     Ok(SearchReport {
         object: req.object,
         train_labels: req.train_labels.display().to_string(),
@@ -670,6 +700,8 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         object_env_steps,
         object_seconds,
         nearest_label_test,
+        leave_one_out_nearest,
+        leave_one_out_nearest_held,
     })
 }
 
