@@ -1,4 +1,4 @@
-//! The committed zoos (`assets/pretrained/dexycb-mc/`, and `ho3d-img/` where present): every
+//! The committed zoos (`assets/pretrained/dexycb-mc/`, `dexycb-mc-label-search/`, and `ho3d-img/` where present): every
 //! entry loads, an entry that carries a checkpoint (`pick-checkpoint --keep-checkpoint`) has a
 //! `policy.json` naming that checkpoint (so the parameters are stored once and `train-grasp
 //! --resume` on the entry continues the run that trained it), all
@@ -14,6 +14,7 @@ use std::path::Path;
 fn every_committed_zoo_entry_loads_carries_its_checkpoint_and_is_indexed() {
     let pretrained = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pretrained");
     assert!(check_zoo(&pretrained.join("dexycb-mc")) >= 8);
+    assert_eq!(check_zoo(&pretrained.join("dexycb-mc-label-search")), 20);
     for other in ["ho3d-img", "dexycb-syn"] {
         if pretrained.join(other).exists() {
             check_zoo(&pretrained.join(other));

@@ -15,7 +15,7 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
     let json = tmp.path().join("t1.json");
     // A zoo root with the MC zoo's tomato-can entry only: SYN has no zoo there.
     let zoos = tmp.path().join("zoos");
-    let entry = "dexycb-mc/4_005_tomato_soup_can";
+    let entry = "dexycb-mc-label-search/4_005_tomato_soup_can";
     common::copy_dir(
         &Path::new("assets/pretrained").join(entry),
         &zoos.join(entry),
@@ -44,7 +44,7 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(
-        table.contains("| DexYCB MC | ours | 0.762 / 0.250 | 0.70 / 0.63 |"),
+        table.contains("| DexYCB MC | ours | 0.571 / 0.000 | 0.70 / 0.63 |"),
         "{table}"
     );
     let no_syn_zoo = format!("no zoo at {}", zoos.join("dexycb-syn").display());

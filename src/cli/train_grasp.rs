@@ -36,7 +36,7 @@ pub struct TrainGraspArgs {
     /// reference's recipe (PPO, ~1.2 × 10⁸ env steps an object in the paper). Presets:
     /// `configs/train-grasp-label-search.json` searches each training label its own base
     /// controller in the simulator and serves an unseen label its nearest label's (no PPO;
-    /// 3–5 minutes an object at 2 threads); `configs/train-grasp-anchored.json` fits one base
+    /// 2–5 minutes an object at 2 threads); `configs/train-grasp-anchored.json` fits one base
     /// controller to the object and trains PPO on a bounded residual around it
     /// (`docs/RESULTS.md`, "The ceiling test").
     #[arg(long)]
