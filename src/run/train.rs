@@ -122,45 +122,30 @@ impl Trainer {
         )?;
         let mut cfg = cfg;
         let mut search_env_steps = 0;
-        if matches!(start, Start::Fresh { .. })
-            && cfg.base_search.generations > 0
-            && cfg.base_search.per_label
-        {
-            let fit = fit_label_controllers(
-                &cfg,
-                &labels,
-                data_dir.as_deref(),
-                threads,
-                &cfg.base_search,
-                &mut |line| eprintln!("{line}"),
-            )?;
-            eprintln!(
-                "base search: {}/{} labels held by their own controller, {:.2} M env steps, {:.0} s",
-                fit.held,
-                labels.len(),
-                fit.env_steps as f64 * 1e-6,
-                fit.seconds
-            );
-            if let Some(r) = &mut cfg.task.base_residual {
-                r.per_label = fit.per_label;
-            }
-            search_env_steps = fit.env_steps;
-            // The run's config is the fitted one: evaluation and a resume use these bases.
-            write_json_atomic(&dir.join("config.json"), &cfg)?;
-        } else if matches!(start, Start::Fresh { .. }) && cfg.base_search.generations > 0 {
-            let fit = fit_base_controller(
-                &cfg,
-                &labels,
-                data_dir.as_deref(),
-                threads,
-                &cfg.base_search,
-                &mut |line| eprintln!("{line}"),
-            )?;
-            if let Some(r) = &mut cfg.task.base_residual {
-                r.base = fit.controller;
-            }
-            search_env_steps = fit.env_steps;
-            // The run's config is the fitted one: evaluation and a resume use this base.
+        if matches!(start, Start::Fresh { .. }) && cfg.base_search.generations > 0 {
+            let (search, data) = (cfg.base_search.clone(), data_dir.as_deref());
+            let mut log = |line: &str| eprintln!("{line}");
+            search_env_steps = if search.per_label {
+                let fit = fit_label_controllers(&cfg, &labels, data, threads, &search, &mut log)?;
+                eprintln!(
+                    "base search: {}/{} labels held by their own controller, {:.2} M env steps, {:.0} s",
+                    fit.held,
+                    labels.len(),
+                    fit.env_steps as f64 * 1e-6,
+                    fit.seconds
+                );
+                if let Some(r) = &mut cfg.task.base_residual {
+                    r.per_label = fit.per_label;
+                }
+                fit.env_steps
+            } else {
+                let fit = fit_base_controller(&cfg, &labels, data, threads, &search, &mut log)?;
+                if let Some(r) = &mut cfg.task.base_residual {
+                    r.base = fit.controller;
+                }
+                fit.env_steps
+            };
+            // The run's config is the fitted one: evaluation and a resume use its bases.
             write_json_atomic(&dir.join("config.json"), &cfg)?;
         }
         let (env_labels, envs_per_label) = match &cfg.label_perturbation {
