@@ -36,9 +36,10 @@ pub struct TrainGraspArgs {
     /// reference's recipe (PPO, ~1.2 × 10⁸ env steps an object in the paper). Presets:
     /// `configs/train-grasp-label-search.json` searches each training label its own base
     /// controller in the simulator and serves an unseen label its nearest label's (no PPO;
-    /// 2–5 minutes an object at 2 threads); `configs/train-grasp-anchored.json` fits one base
-    /// controller to the object and trains PPO on a bounded residual around it
-    /// (`docs/RESULTS.md`, "The ceiling test").
+    /// 1.7–5.1 minutes an object at 2 threads; it holds more training labels than GT+PD, MC 0.415
+    /// against 0.343, and fewer unseen ones, 0.168 against 0.368); `configs/train-grasp-anchored.json`
+    /// fits one base controller to the object and trains PPO on a bounded residual around it
+    /// (`docs/RESULTS.md`, "The label-search recipe").
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override one config value, e.g. `--set ppo.learning_rate=0.001` (repeatable).
