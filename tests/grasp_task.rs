@@ -576,13 +576,33 @@ fn training_episodes_can_end_in_the_test_phase() {
     }
 }
 
+/// The first `labels` demo labels' environments acting around `residual`, and the same with the
+/// reference's action mapping, both at their approach state.
+fn around_base_and_reference(
+    residual: &dgrasp::env::config::BaseResidual,
+    labels: usize,
+) -> (dgrasp::env::vec_env::VecEnv, dgrasp::env::vec_env::VecEnv) {
+    use dgrasp::env::config::GraspTaskConfig;
+    use dgrasp::env::grasp_env::{Episode, Start};
+    let task = GraspTaskConfig {
+        base_residual: Some(residual.clone()),
+        ..Default::default()
+    };
+    let (_, mut venv) = demo_venv(&task, labels, 1, 3);
+    let (_, mut reference) = demo_venv(&GraspTaskConfig::default(), labels, 1, 3);
+    for v in [&mut venv, &mut reference] {
+        v.reset(Start::Approach { noise: false }, |_| Episode::Training)
+            .unwrap();
+    }
+    (venv, reference)
+}
+
 /// `task.base_residual`: an action of 0 sets the base controller's PD targets, and no action,
 /// however large, moves a target further than its bound from them.
 #[test]
 fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
     use dgrasp::env::base_controller::BaseController;
-    use dgrasp::env::config::{BaseResidual, ExpertApproach, GraspTaskConfig};
-    use dgrasp::env::grasp_env::{Episode, Start};
+    use dgrasp::env::config::{BaseResidual, ExpertApproach};
     let base = BaseController {
         close_step: 2,
         squeeze_rad: [0.1, 0.2, 0.1, 0.0, 0.05],
@@ -597,17 +617,7 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
         wrist_translation_bound_m: 0.004,
         wrist_rotation_bound_rad: 0.02,
     };
-    let task = GraspTaskConfig {
-        base_residual: Some(residual.clone()),
-        ..Default::default()
-    };
-    let (_, mut venv) = demo_venv(&task, 1, 1, 3);
-    let (_, mut reference) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
-    venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
-        .unwrap();
-    reference
-        .reset(Start::Approach { noise: false }, |_| Episode::Training)
-        .unwrap();
+    let (mut venv, mut reference) = around_base_and_reference(&residual, 1);
     let zeros = vec![0.0f32; 51];
     for step in 0..4 {
         let (env, refe) = (&venv.envs()[0], &reference.envs()[0]);
@@ -653,7 +663,6 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
 fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
     use dgrasp::env::base_controller::BaseController;
     use dgrasp::env::config::{BaseResidual, ExpertApproach, GraspTaskConfig, LabelBase};
-    use dgrasp::env::grasp_env::{Episode, Start};
     let controller = |close_step: usize, squeeze: f64| BaseController {
         close_step,
         squeeze_rad: [squeeze; 5],
@@ -705,17 +714,7 @@ fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
     assert_eq!(unheld.base_for(&set.labels[1].keypoints_object), own[1]);
     unheld.per_label[0].held = false;
     assert_eq!(unheld.base_for(&moved), own[1]);
-    let task = GraspTaskConfig {
-        base_residual: Some(residual),
-        ..Default::default()
-    };
-    let (_, mut venv) = demo_venv(&task, 2, 1, 3);
-    let (_, mut reference) = demo_venv(&GraspTaskConfig::default(), 2, 1, 3);
-    venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
-        .unwrap();
-    reference
-        .reset(Start::Approach { noise: false }, |_| Episode::Training)
-        .unwrap();
+    let (venv, reference) = around_base_and_reference(&residual, 2);
     let zeros = vec![0.0f32; 51];
     for (i, c) in own.iter().enumerate() {
         let (env, refe) = (&venv.envs()[i], &reference.envs()[i]);

@@ -643,13 +643,13 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         Some(c) => Some(ctx.score_set(&train, &train_index, &vec![c; train.len()])?),
         None => None,
     };
+    let table = label_table(&train, &per_label);
     let (object_test, nearest_label_test) = match (&test, object_controller) {
         (Some((idx, l)), c) => {
             let object_test = match c {
                 Some(c) => Some(ctx.score_set(l, idx, &vec![c; l.len()])?),
                 None => None,
             };
-            let table = label_table(&train, &per_label);
             let nearest: Vec<BaseController> = l
                 .iter()
                 .map(|t| LabelBase::serve(&table, &t.keypoints_object).unwrap_or(start))
@@ -658,7 +658,6 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         }
         (None, _) => (None, None),
     };
-    let table = label_table(&train, &per_label);
     let leave_one_out = |held_only: bool| -> anyhow::Result<SetScore> {
         let served: Vec<BaseController> = (0..train.len())
             .map(|k| {
