@@ -609,10 +609,12 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
         wrist_offset_m: [0.005, -0.01, 0.0],
         approach: ExpertApproach::Flat,
         rotation_guidance: 0.5,
+        translation_gain: 2.0,
     };
     let residual = BaseResidual {
         base,
         per_label: vec![],
+        unseen: Default::default(),
         finger_bound_rad: 0.05,
         wrist_translation_bound_m: 0.004,
         wrist_rotation_bound_rad: 0.02,
@@ -655,6 +657,52 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
     }
 }
 
+/// The base controller's translation gain adds `gain × (guided target − current)` to each wrist
+/// translation PD target, in the grasp phase, and nothing else: the rotation and finger targets
+/// are those of the controller without it.
+#[test]
+fn the_translation_gain_boosts_the_wrist_toward_its_guided_target() {
+    use dgrasp::env::base_controller::BaseController;
+    use dgrasp::env::config::{ExpertApproach, GraspTaskConfig};
+    use dgrasp::env::grasp_env::{Episode, Start};
+    let plain = BaseController {
+        close_step: 3,
+        squeeze_rad: [0.05; 5],
+        wrist_offset_m: [0.0; 3],
+        approach: ExpertApproach::Start,
+        rotation_guidance: 1.0,
+        translation_gain: 0.0,
+    };
+    let gain = 3.0;
+    let boosted = BaseController {
+        translation_gain: gain,
+        ..plain
+    };
+    let (_, mut venv) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
+    venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
+    let mut largest = 0.0f64;
+    for step in 0..5 {
+        let env = &venv.envs()[0];
+        let q = env.state().q.clone();
+        let guided = env.pd_targets(&plain.action(env));
+        let t = env.pd_targets(&boosted.action(env));
+        for k in 0..3 {
+            let want = guided[k] + gain * (guided[k] - q[k]);
+            assert!(
+                (t[k] - want).abs() < 1e-6,
+                "step {step}, coordinate {k}: {} vs {want}",
+                t[k]
+            );
+            largest = largest.max((t[k] - guided[k]).abs());
+        }
+        assert_eq!(&t[3..], &guided[3..], "step {step}");
+        let a = boosted.action(env);
+        venv.step(&a).unwrap();
+    }
+    assert!(largest > 1e-3, "the boost moved a target: {largest} m");
+}
+
 /// `task.base_residual.per_label`: each environment acts around the controller of the label
 /// whose keypoints lie nearest its own — a training label's own controller, and for a label
 /// not in the table (here a copy moved 2 mm) the nearest one's that held — and a zero action is
@@ -662,13 +710,16 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
 #[test]
 fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
     use dgrasp::env::base_controller::BaseController;
-    use dgrasp::env::config::{BaseResidual, ExpertApproach, GraspTaskConfig, LabelBase};
+    use dgrasp::env::config::{
+        BaseResidual, ExpertApproach, GraspTaskConfig, LabelBase, UnseenLabels,
+    };
     let controller = |close_step: usize, squeeze: f64| BaseController {
         close_step,
         squeeze_rad: [squeeze; 5],
         wrist_offset_m: [0.0; 3],
         approach: ExpertApproach::Start,
         rotation_guidance: 0.0,
+        translation_gain: 0.0,
     };
     let (set, _) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
     let own = [controller(0, 0.3), controller(0, -0.1)];
@@ -683,6 +734,7 @@ fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
                 held: true,
             })
             .collect(),
+        unseen: UnseenLabels::NearestHeld,
         finger_bound_rad: 0.05,
         wrist_translation_bound_m: 0.004,
         wrist_rotation_bound_rad: 0.02,
@@ -714,6 +766,14 @@ fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
     assert_eq!(unheld.base_for(&set.labels[1].keypoints_object), own[1]);
     unheld.per_label[0].held = false;
     assert_eq!(unheld.base_for(&moved), own[1]);
+    // `unseen = base`: a training label keeps its own entry, any other label gets the base.
+    let to_base = BaseResidual {
+        unseen: UnseenLabels::Base,
+        ..residual.clone()
+    };
+    assert_eq!(to_base.base_for(&moved), to_base.base);
+    assert_eq!(to_base.base_for(&set.labels[0].keypoints_object), own[0]);
+    assert_eq!(to_base.base_for(&set.labels[1].keypoints_object), own[1]);
     let (venv, reference) = around_base_and_reference(&residual, 2);
     let zeros = vec![0.0f32; 51];
     for (i, c) in own.iter().enumerate() {

@@ -6,6 +6,7 @@
 
 use crate::env::config::{ExpertApproach, GraspTaskConfig};
 use crate::env::grasp_env::{GraspEnv, Phase};
+use crate::env::wrist_guidance::guided_translation_bias;
 use crate::env::ACTION_DIM;
 use crate::sim::rotation::{euler_xyz_to_matrix, matrix_to_euler_xyz, wrap_angle};
 use serde::{Deserialize, Serialize};
@@ -49,6 +50,12 @@ pub struct BaseController {
     /// the wrist is.
     #[serde(default)]
     pub rotation_guidance: f64,
+    /// How much of the wrist's translation error (guided target − current, initial-wrist
+    /// frame) is added to its translation target in the grasp phase: a proportional boost of the
+    /// wrist PD, which alone (kp 50 N/m) stalls 1–4 cm short at a finger's first contact. 0
+    /// leaves the guided target as it is.
+    #[serde(default)]
+    pub translation_gain: f64,
 }
 
 impl BaseController {
@@ -62,6 +69,7 @@ impl BaseController {
             wrist_offset_m: [0.0; 3],
             approach: task.expert_approach_fingers,
             rotation_guidance: 0.0,
+            translation_gain: 0.0,
         }
     }
 
@@ -77,9 +85,9 @@ impl BaseController {
     }
 
     /// The controller of vector `v` ([`Self::to_vector`]'s layout), the close step rounded to
-    /// the nearest step at or above 0, the rotation guidance clamped to 0–1, with approach
-    /// fingers `approach`.
-    pub fn from_vector(v: &[f64; BASE_PARAMETERS], approach: ExpertApproach) -> Self {
+    /// the nearest step at or above 0, the rotation guidance clamped to 0–1; what the vector
+    /// leaves out (the approach fingers, the translation gain) is `template`'s.
+    pub fn from_vector(v: &[f64; BASE_PARAMETERS], template: &BaseController) -> Self {
         let mut squeeze_rad = [0.0; FINGERS];
         squeeze_rad.copy_from_slice(&v[1..1 + FINGERS]);
         let mut wrist_offset_m = [0.0; 3];
@@ -88,8 +96,9 @@ impl BaseController {
             close_step: v[0].round().max(0.0) as usize,
             squeeze_rad,
             wrist_offset_m,
-            approach,
+            approach: template.approach,
             rotation_guidance: v[4 + FINGERS].clamp(0.0, 1.0),
+            translation_gain: template.translation_gain,
         }
     }
 
@@ -100,8 +109,17 @@ impl BaseController {
         let approaching = env.steps() < self.close_step;
         let mut a = vec![0.0f32; ACTION_DIM];
         if env.phase() == Phase::Grasp {
+            // The guided target (initial-wrist frame), where the task's bias already puts it.
+            let guided = (self.translation_gain != 0.0).then(|| {
+                guided_translation_bias(
+                    &env.initial_wrist(),
+                    &env.object_pose(),
+                    &env.goal().keypoints_object[0],
+                )
+            });
             for (k, v) in a.iter_mut().enumerate().take(3) {
-                *v = (self.wrist_offset_m[k] / std[k]) as f32;
+                let boost = guided.map_or(0.0, |g| self.translation_gain * (g[k] - state.q[k]));
+                *v = ((self.wrist_offset_m[k] + boost) / std[k]) as f32;
             }
             if self.rotation_guidance > 0.0 {
                 let target = label_wrist_rotation(env);
@@ -164,21 +182,16 @@ mod tests {
             wrist_offset_m: [0.01, -0.02, 0.003],
             approach: ExpertApproach::Flat,
             rotation_guidance: 0.5,
+            translation_gain: 3.0,
         };
-        assert_eq!(
-            BaseController::from_vector(&c.to_vector(), ExpertApproach::Flat),
-            c
-        );
+        assert_eq!(BaseController::from_vector(&c.to_vector(), &c), c);
         let mut v = c.to_vector();
         v[0] = -3.4;
-        assert_eq!(BaseController::from_vector(&v, c.approach).close_step, 0);
+        assert_eq!(BaseController::from_vector(&v, &c).close_step, 0);
         v[0] = 12.6;
-        assert_eq!(BaseController::from_vector(&v, c.approach).close_step, 13);
+        assert_eq!(BaseController::from_vector(&v, &c).close_step, 13);
         v[4 + FINGERS] = 1.7;
-        assert_eq!(
-            BaseController::from_vector(&v, c.approach).rotation_guidance,
-            1.0
-        );
+        assert_eq!(BaseController::from_vector(&v, &c).rotation_guidance, 1.0);
     }
 
     #[test]

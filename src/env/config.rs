@@ -183,12 +183,29 @@ pub struct BaseResidual {
     /// for every label.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub per_label: Vec<LabelBase>,
+    /// What a label that is not in `per_label` is served (a training label always gets its own
+    /// entry).
+    #[serde(default)]
+    pub unseen: UnseenLabels,
     /// Largest change of a finger PD target (rad).
     pub finger_bound_rad: f64,
     /// Largest change of a wrist translation target (m).
     pub wrist_translation_bound_m: f64,
     /// Largest change of a wrist rotation target (rad).
     pub wrist_rotation_bound_rad: f64,
+}
+
+/// The base controller a label-search policy serves a label it was not searched for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UnseenLabels {
+    /// The nearest training label's (mean keypoint distance, object frame) whose controller held
+    /// ([`LabelBase::serve`]).
+    #[default]
+    NearestHeld,
+    /// `base`, the controller the search started from: found numbers belong to their label
+    /// (left out on the training labels they hold no more than the start, `docs/RESULTS.md`).
+    Base,
 }
 
 /// One training label's own base controller and where that label's keypoints lie.
@@ -231,13 +248,28 @@ impl LabelBase {
             .or_else(|| nearest(false))
             .map(|i| table[i].controller)
     }
+
+    /// The controller of the entry of `table` whose label is the one with keypoints
+    /// `keypoints_object` (object frame, m), if there is one.
+    pub fn own(table: &[LabelBase], keypoints_object: &[[f64; 3]]) -> Option<BaseController> {
+        use crate::data::labels::mean_keypoint_distance;
+        table
+            .iter()
+            .find(|b| mean_keypoint_distance(&b.keypoints_object, keypoints_object) < OWN_LABEL_M)
+            .map(|b| b.controller)
+    }
 }
 
 impl BaseResidual {
     /// The base controller of a label whose keypoints (object frame, m) are
-    /// `keypoints_object`: the per-label table's ([`LabelBase::serve`]), or `base` without one.
+    /// `keypoints_object`: its own entry of the per-label table; another label's by the
+    /// `unseen` rule; `base` without a table.
     pub fn base_for(&self, keypoints_object: &[[f64; 3]]) -> BaseController {
-        LabelBase::serve(&self.per_label, keypoints_object).unwrap_or(self.base)
+        match self.unseen {
+            UnseenLabels::NearestHeld => LabelBase::serve(&self.per_label, keypoints_object),
+            UnseenLabels::Base => LabelBase::own(&self.per_label, keypoints_object),
+        }
+        .unwrap_or(self.base)
     }
 
     /// The bound of coordinate `k` (0–2 wrist translation, 3–5 wrist rotation, then fingers).
@@ -341,6 +373,13 @@ fn check_base_controller(key: &str, c: &BaseController) -> Result<(), String> {
         c.rotation_guidance,
         0.0,
         1.0,
+        "",
+    )?;
+    check_range(
+        &format!("{key}.translation_gain"),
+        c.translation_gain,
+        0.0,
+        100.0,
         "",
     )
 }

@@ -27,9 +27,10 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The search's start: the scripted expert that closes at step 35 with a 0.15 rad squeeze of
-/// the four fingers (the best expert setting on the MC training labels, `docs/RESULTS.md`).
-pub const START_CLOSE_STEP: f64 = 35.0;
+/// The search's start without a run's base controller: the scripted expert that closes at step
+/// 35 with a 0.15 rad squeeze of the four fingers (the best expert setting on the MC training
+/// labels, `docs/RESULTS.md`).
+pub const START_CLOSE_STEP: usize = 35;
 /// The start's squeeze of the index, middle, ring and little fingers (rad).
 pub const START_SQUEEZE_RAD: f64 = 0.15;
 
@@ -170,6 +171,10 @@ pub fn search_score(result: &GraspTestResult, protocol: &StabilityProtocol) -> f
 /// The search's context: the settings, the hand, the schedule.
 struct Episodes<'a> {
     cfg: TrainConfig,
+    /// The search's start: the run's base controller (`task.base_residual.base`), else the
+    /// expert of [`START_CLOSE_STEP`] and [`START_SQUEEZE_RAD`] approaching as the task's
+    /// expert does.
+    start: BaseController,
     model: HandModel,
     protocol: StabilityProtocol,
     data: Option<&'a Path>,
@@ -179,11 +184,26 @@ struct Episodes<'a> {
 impl<'a> Episodes<'a> {
     /// The episodes of `cfg` (its physics, task and stability-test schedule), meshes from
     /// `data`, on `threads` threads. The candidates act directly: a run's
-    /// `task.base_residual` (the policy's mapping around the base it is searching) is left out.
+    /// `task.base_residual` (the policy's mapping around the base it is searching) is left out;
+    /// its base controller is the start.
     fn new(cfg: &TrainConfig, data: Option<&'a Path>, threads: usize) -> anyhow::Result<Self> {
         let mut cfg = cfg.clone();
-        cfg.task.base_residual = None;
+        let start = match cfg.task.base_residual.take() {
+            Some(r) => r.base,
+            None => {
+                let s = START_SQUEEZE_RAD;
+                BaseController {
+                    close_step: START_CLOSE_STEP,
+                    squeeze_rad: [s, s, s, s, 0.0],
+                    wrist_offset_m: [0.0; 3],
+                    approach: cfg.task.expert_approach_fingers,
+                    rotation_guidance: 0.0,
+                    translation_gain: 0.0,
+                }
+            }
+        };
         Ok(Self {
+            start,
             protocol: cfg.stability_protocol()?,
             cfg,
             model: HandModel::builtin_mano(),
@@ -192,16 +212,36 @@ impl<'a> Episodes<'a> {
         })
     }
 
-    /// The controllers of search vectors `candidates`, approaching as the task's expert does.
+    /// The controllers of search vectors `candidates`; what a vector leaves out is the start's.
     fn controllers<'v>(
         &self,
         candidates: impl IntoIterator<Item = &'v Vec<f64>>,
     ) -> Vec<BaseController> {
-        let approach = self.cfg.task.expert_approach_fingers;
         candidates
             .into_iter()
-            .map(|v| BaseController::from_vector(&to_array(v), approach))
+            .map(|v| BaseController::from_vector(&to_array(v), &self.start))
             .collect()
+    }
+
+    /// The search's initial mean (the start, its close step within the grasp phase), spread and
+    /// bounds (close step, five squeezes, wrist offset, rotation guidance).
+    fn search_space(&self) -> Cem {
+        let grasp_steps = self.protocol.grasp_steps;
+        let mut mean = self.start.to_vector().to_vec();
+        mean[0] = mean[0].min(grasp_steps as f64);
+        let mut std = vec![10.0];
+        std.extend([0.1; FINGERS]);
+        std.extend([0.01; 3]);
+        std.push(0.3);
+        let mut lower = vec![0.0];
+        lower.extend([-0.2; FINGERS]);
+        lower.extend([-0.04; 3]);
+        lower.push(0.0);
+        let mut upper = vec![grasp_steps as f64];
+        upper.extend([0.6; FINGERS]);
+        upper.extend([0.04; 3]);
+        upper.push(1.0);
+        Cem::new(mean, std, lower, upper)
     }
 
     /// Control steps of one stability-test episode.
@@ -267,29 +307,6 @@ impl<'a> Episodes<'a> {
             held_labels,
         })
     }
-}
-
-/// The search's initial mean, spread and bounds (close step, five squeezes, wrist offset,
-/// rotation guidance).
-fn search_space(grasp_steps: usize) -> Cem {
-    let s = START_SQUEEZE_RAD;
-    let mut mean = vec![START_CLOSE_STEP.min(grasp_steps as f64)];
-    mean.extend([s, s, s, s, 0.0]);
-    mean.extend([0.0; 3]);
-    mean.push(0.0);
-    let mut std = vec![10.0];
-    std.extend([0.1; FINGERS]);
-    std.extend([0.01; 3]);
-    std.push(0.3);
-    let mut lower = vec![0.0];
-    lower.extend([-0.2; FINGERS]);
-    lower.extend([-0.04; 3]);
-    lower.push(0.0);
-    let mut upper = vec![grasp_steps as f64];
-    upper.extend([0.6; FINGERS]);
-    upper.extend([0.04; 3]);
-    upper.push(1.0);
-    Cem::new(mean, std, lower, upper)
 }
 
 fn to_array(v: &[f64]) -> [f64; BASE_PARAMETERS] {
@@ -433,7 +450,7 @@ fn fit_object(
     log: &mut dyn FnMut(&str),
 ) -> anyhow::Result<ObjectFit> {
     let clock = Instant::now();
-    let mut cem = search_space(ctx.protocol.grasp_steps);
+    let mut cem = ctx.search_space();
     let start = ctx.controllers([&cem.mean])[0];
     let mut env_steps = 0u64;
     let mut best: Option<(f64, BaseController)> = None;
@@ -494,7 +511,7 @@ fn search_labels(
     log: &mut dyn FnMut(&str),
 ) -> anyhow::Result<(Vec<LabelSearch>, u64)> {
     let clock = Instant::now();
-    let space = search_space(ctx.protocol.grasp_steps);
+    let space = ctx.search_space();
     let start = ctx.controllers([&space.mean])[0];
     let p = sizes.population;
     let mut searches: Vec<Cem> = vec![space; train.len()];
@@ -579,7 +596,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         None => None,
     };
     let ctx = Episodes::new(&cfg, req.data.as_deref(), req.threads)?;
-    let space = search_space(ctx.protocol.grasp_steps);
+    let space = ctx.search_space();
     let start = ctx.controllers([&space.mean])[0];
     let start_train = ctx.score_set(&train, &train_index, &vec![start; train.len()])?;
     let start_test = match &test {
