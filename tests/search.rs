@@ -93,7 +93,8 @@ fn the_search_refuses_a_missing_object_and_bad_sizes() {
 }
 
 /// The label-search recipe (`configs/train-grasp-label-search.json`): its search is the one
-/// `dgrasp search` runs (the same seed finds the same controllers: the run's own action mapping
+/// `dgrasp search --config` of the same file runs (the same start and seed find the same
+/// controllers: the run's own action mapping
 /// around a base does not leak into the candidates' episodes), and the run, evaluated on its
 /// training labels, holds exactly the labels its search held.
 #[test]
@@ -105,6 +106,8 @@ fn the_label_search_run_serves_what_its_search_found() {
     let demo = "assets/labels/demo_labels.npz";
     dgrasp_ok([
         "search",
+        "--config",
+        "configs/train-grasp-label-search.json",
         "--labels",
         demo,
         "--object",

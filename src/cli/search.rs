@@ -32,7 +32,13 @@ pub struct SearchArgs {
     seed: u64,
     #[command(flatten)]
     threads: Threads,
-    /// Override a setting of the default config, e.g. `--set task.expert_approach_fingers=flat`
+    /// A train-grasp config (JSON, as `train-grasp --config`) whose settings the episodes run
+    /// with; its base controller (`task.base_residual.base`) is the search's start, as in a
+    /// `train-grasp` run's own search (e.g. `configs/train-grasp-label-search.json`). Default:
+    /// the built-in settings, starting from the expert that closes at step 35 with 0.15 rad.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override a setting of the config, e.g. `--set task.expert_approach_fingers=flat`
     /// (the search's approach fingers) or `--set sim.contact.natural_frequency=40`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
@@ -61,6 +67,7 @@ pub fn run(a: SearchArgs) -> anyhow::Result<()> {
         data,
         objects: a.source.objects.clone(),
         object,
+        config: a.config,
         sets: a.sets,
         threads: a.threads.count()?,
         seed: a.seed,

@@ -47,7 +47,10 @@ pub struct SearchRequest {
     pub objects: Option<PathBuf>,
     /// The object whose labels are searched.
     pub object: u32,
-    /// `--set` overrides of the default config (physics, task schedule, approach fingers).
+    /// A train-grasp config file the settings come from (default: the built-in ones); its base
+    /// controller, if it has one, is the start.
+    pub config: Option<PathBuf>,
+    /// `--set` overrides of the config (physics, task schedule, approach fingers).
     pub sets: Vec<String>,
     /// Environment threads.
     pub threads: usize,
@@ -575,7 +578,7 @@ fn search_labels(
 /// Runs the search of `req`; `log` receives one line per generation.
 pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<SearchReport> {
     let sets: Vec<&str> = req.sets.iter().map(String::as_str).collect();
-    let cfg = TrainConfig::default().with_sets(&sets)?;
+    let cfg = TrainConfig::resolve(req.config.as_deref(), &sets)?;
     cfg.validate()?;
     anyhow::ensure!(
         req.population >= 2,
