@@ -176,7 +176,7 @@ struct Episodes<'a> {
     cfg: TrainConfig,
     /// The search's start: the run's base controller (`task.base_residual.base`), else the
     /// expert of [`START_CLOSE_STEP`] and [`START_SQUEEZE_RAD`] approaching as the task's
-    /// expert does.
+    /// expert does; its close step within the grasp phase.
     start: BaseController,
     model: HandModel,
     protocol: StabilityProtocol,
@@ -191,7 +191,7 @@ impl<'a> Episodes<'a> {
     /// its base controller is the start.
     fn new(cfg: &TrainConfig, data: Option<&'a Path>, threads: usize) -> anyhow::Result<Self> {
         let mut cfg = cfg.clone();
-        let start = match cfg.task.base_residual.take() {
+        let mut start = match cfg.task.base_residual.take() {
             Some(r) => r.base,
             None => {
                 let s = START_SQUEEZE_RAD;
@@ -205,9 +205,11 @@ impl<'a> Episodes<'a> {
                 }
             }
         };
+        let protocol = cfg.stability_protocol()?;
+        start.close_step = start.close_step.min(protocol.grasp_steps);
         Ok(Self {
             start,
-            protocol: cfg.stability_protocol()?,
+            protocol,
             cfg,
             model: HandModel::builtin_mano(),
             data,
@@ -226,12 +228,11 @@ impl<'a> Episodes<'a> {
             .collect()
     }
 
-    /// The search's initial mean (the start, its close step within the grasp phase), spread and
-    /// bounds (close step, five squeezes, wrist offset, rotation guidance).
+    /// The search's initial mean (the start), spread and bounds (close step, five squeezes,
+    /// wrist offset, rotation guidance).
     fn search_space(&self) -> Cem {
         let grasp_steps = self.protocol.grasp_steps;
-        let mut mean = self.start.to_vector().to_vec();
-        mean[0] = mean[0].min(grasp_steps as f64);
+        let mean = self.start.to_vector().to_vec();
         let mut std = vec![10.0];
         std.extend([0.1; FINGERS]);
         std.extend([0.01; 3]);
@@ -454,7 +455,7 @@ fn fit_object(
 ) -> anyhow::Result<ObjectFit> {
     let clock = Instant::now();
     let mut cem = ctx.search_space();
-    let start = ctx.controllers([&cem.mean])[0];
+    let start = ctx.start;
     let mut env_steps = 0u64;
     let mut best: Option<(f64, BaseController)> = None;
     for generation in 0..search.generations {
@@ -515,7 +516,7 @@ fn search_labels(
 ) -> anyhow::Result<(Vec<LabelSearch>, u64)> {
     let clock = Instant::now();
     let space = ctx.search_space();
-    let start = ctx.controllers([&space.mean])[0];
+    let start = ctx.start;
     let p = sizes.population;
     let mut searches: Vec<Cem> = vec![space; train.len()];
     let mut per_label: Vec<LabelSearch> = index
@@ -599,8 +600,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         None => None,
     };
     let ctx = Episodes::new(&cfg, req.data.as_deref(), req.threads)?;
-    let space = ctx.search_space();
-    let start = ctx.controllers([&space.mean])[0];
+    let start = ctx.start;
     let start_train = ctx.score_set(&train, &train_index, &vec![start; train.len()])?;
     let start_test = match &test {
         Some((idx, l)) => Some(ctx.score_set(l, idx, &vec![start; l.len()])?),
