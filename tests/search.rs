@@ -1,6 +1,7 @@
 //! `dgrasp search` through the binary: the ceiling search's report is consistent with itself.
 
 mod cli_run;
+mod common;
 use cli_run::{dgrasp, dgrasp_ok};
 
 /// On the demo labels of object 101, with the training file also as the test file: every label's
@@ -125,7 +126,7 @@ fn the_label_search_run_serves_what_its_search_found() {
         "--json",
         json.to_str().unwrap(),
     ]);
-    dgrasp_ok([
+    let log = dgrasp_ok([
         "train-grasp",
         "--config",
         "configs/train-grasp-label-search.json",
@@ -142,6 +143,9 @@ fn the_label_search_run_serves_what_its_search_found() {
         "--out",
         run.to_str().unwrap(),
     ]);
+    // A primitive object is searched once, with the run's own collider.
+    assert_eq!(log.matches("collider ").count(), 1, "{log}");
+    assert!(log.contains("collider hull:"), "{log}");
     dgrasp_ok([
         "eval",
         "--policy",
@@ -186,4 +190,117 @@ fn the_label_search_run_serves_what_its_search_found() {
         "some label holds: the test can tell"
     );
     assert_eq!(held(&eval, "per_label", "success"), by_search);
+}
+
+/// A label-search shard run again (a requeued Slurm task) resumes its finished runs: what the
+/// search wrote into a run's config (the controllers, the collider) is a result, not a setting
+/// that differs from the command's.
+#[test]
+fn a_requeued_label_search_shard_resumes_its_finished_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("zoo");
+    let shard = [
+        "train-grasp",
+        "--config",
+        "configs/train-grasp-label-search.json",
+        "--labels",
+        "assets/labels/demo_labels.npz",
+        "--set",
+        "base_search.population=2",
+        "--set",
+        "base_search.elite=1",
+        "--threads",
+        "2",
+        "--shard",
+        "0/1",
+        "--out",
+        root.to_str().unwrap(),
+    ];
+    dgrasp_ok(shard);
+    let config = root.join("102_demo_can").join("config.json");
+    let written = std::fs::read_to_string(&config).unwrap();
+    assert!(written.contains("\"held\""), "the search wrote its table");
+    let log = dgrasp_ok(shard);
+    assert!(log.contains("resuming at iteration 0"), "{log}");
+    assert_eq!(std::fs::read_to_string(&config).unwrap(), written);
+}
+
+/// The label-search recipe on a mesh object (the banana, whose hull fills its inner curve):
+/// the per-label search runs once per collider of `base_search.colliders`, the run keeps the
+/// collider whose search held more training labels (the first on a tie) as its
+/// `mesh_collision`, and the run evaluated on its training labels holds exactly that many.
+#[test]
+fn the_label_search_run_keeps_the_collider_that_held_more() {
+    let Some(data) = common::data_dir("the_label_search_run_keeps_the_collider_that_held_more")
+    else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (run, eval) = (tmp.path().join("run"), tmp.path().join("eval.json"));
+    let data = data.to_str().unwrap();
+    let log = dgrasp_ok([
+        "train-grasp",
+        "--config",
+        "configs/train-grasp-label-search.json",
+        "--labels",
+        "dexycb_train_labels",
+        "--data",
+        data,
+        "--object",
+        "10",
+        "--set",
+        "base_search.population=2",
+        "--set",
+        "base_search.elite=1",
+        "--threads",
+        "2",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let held_with = |name: &str| -> usize {
+        let line = log
+            .lines()
+            .find(|l| l.starts_with(&format!("collider {name}: ")))
+            .unwrap_or_else(|| panic!("no line for collider {name}:\n{log}"));
+        line.split_whitespace()
+            .nth(2)
+            .unwrap()
+            .split('/')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (hull, trimesh) = (held_with("hull"), held_with("trimesh"));
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    let kept = if trimesh > hull { "trimesh" } else { "hull" };
+    assert_eq!(
+        cfg["mesh_collision"], kept,
+        "hull {hull}, trimesh {trimesh}"
+    );
+    dgrasp_ok([
+        "eval",
+        "--policy",
+        run.to_str().unwrap(),
+        "--labels",
+        "dexycb_train_labels",
+        "--data",
+        data,
+        "--object",
+        "10",
+        "--threads",
+        "2",
+        "--json",
+        eval.to_str().unwrap(),
+    ]);
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&eval).unwrap()).unwrap();
+    let held = eval["per_label"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|l| l["success"].as_bool().unwrap())
+        .count();
+    assert_eq!(held, hull.max(trimesh));
 }

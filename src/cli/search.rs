@@ -34,8 +34,10 @@ pub struct SearchArgs {
     threads: Threads,
     /// A train-grasp config (JSON, as `train-grasp --config`) whose settings the episodes run
     /// with; its base controller (`task.base_residual.base`) is the search's start, as in a
-    /// `train-grasp` run's own search (e.g. `configs/train-grasp-label-search.json`). Default:
-    /// the built-in settings, starting from the expert that closes at step 35 with 0.15 rad.
+    /// `train-grasp` run's own search (e.g. `configs/train-grasp-label-search.json`); it searches
+    /// with the config's `mesh_collision` only (`base_search.colliders` is `train-grasp`'s choice
+    /// between searches). Default: the built-in settings, starting from the expert that closes at
+    /// step 35 with 0.15 rad.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override a setting of the config, e.g. `--set task.expert_approach_fingers=flat`

@@ -332,6 +332,11 @@ pub struct BaseSearch {
     /// Search every label for its own controller (`task.base_residual.per_label`; each
     /// environment then acts around its nearest label's) instead of one for all of them.
     pub per_label: bool,
+    /// Mesh colliders (`mesh_collision` names) the per-label search runs with, one search each;
+    /// the run keeps the one whose search held the most training labels (the first listed on a
+    /// tie) as its `mesh_collision`. Empty, or an object without a mesh: the run's
+    /// `mesh_collision` alone.
+    pub colliders: Vec<String>,
 }
 
 impl Default for BaseSearch {
@@ -341,6 +346,7 @@ impl Default for BaseSearch {
             population: 16,
             elite: 4,
             per_label: false,
+            colliders: Vec::new(),
         }
     }
 }
@@ -363,6 +369,14 @@ impl BaseSearch {
             "base_search.elite: expected 1 to base_search.population ({}), got {}",
             self.population,
             self.elite
+        );
+        for name in &self.colliders {
+            mesh_collision(name).context("base_search.colliders")?;
+        }
+        anyhow::ensure!(
+            self.colliders.is_empty() || self.per_label,
+            "base_search.colliders: a collider is chosen by the per-label search; set \
+             base_search.per_label = true or leave colliders empty"
         );
         Ok(())
     }
@@ -396,7 +410,7 @@ pub struct LabelFit {
 
 /// Fits every label of `labels` its own base controller ([`search_labels`], `search`'s sizes),
 /// scored by the stability test with `cfg`'s settings, physics and schedule.
-pub fn fit_label_controllers(
+fn fit_label_controllers(
     cfg: &TrainConfig,
     labels: &[GraspLabel],
     data: Option<&Path>,
@@ -415,6 +429,50 @@ pub fn fit_label_controllers(
         env_steps,
         seconds: clock.elapsed().as_secs_f64(),
     })
+}
+
+/// [`fit_label_controllers`] once per collider of `search.colliders` when a label's object is
+/// a mesh (else, or with no colliders listed, once with `cfg.mesh_collision`). Returns the fit
+/// that held the most labels (the first listed on a tie) and its collider's name.
+pub fn fit_label_controllers_and_collider(
+    cfg: &TrainConfig,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    threads: usize,
+    search: &BaseSearch,
+    log: &mut dyn FnMut(&str),
+) -> anyhow::Result<(LabelFit, String)> {
+    let meshes = labels
+        .iter()
+        .any(|l| l.object.collision.mesh_file().is_some());
+    let colliders = if meshes && !search.colliders.is_empty() {
+        search.colliders.clone()
+    } else {
+        vec![cfg.mesh_collision.clone()]
+    };
+    let mut best: Option<(LabelFit, String)> = None;
+    let (mut env_steps, mut seconds) = (0, 0.0);
+    for name in colliders {
+        let mut with = cfg.clone();
+        with.mesh_collision = name.clone();
+        let fit = fit_label_controllers(&with, labels, data, threads, search, log)?;
+        log(&format!(
+            "collider {name}: {}/{} labels held, {:.0} s",
+            fit.held,
+            labels.len(),
+            fit.seconds
+        ));
+        env_steps += fit.env_steps;
+        seconds += fit.seconds;
+        if best.as_ref().is_none_or(|(b, _)| fit.held > b.held) {
+            best = Some((fit, name));
+        }
+    }
+    let (mut fit, name) = best.expect("at least one collider");
+    // Every collider's search counts toward the run's cost.
+    fit.env_steps = env_steps;
+    fit.seconds = seconds;
+    Ok((fit, name))
 }
 
 /// The per-label table of `labels` and their searches (in the same order): what a label-search
@@ -626,6 +684,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         population: p,
         elite: req.elite,
         per_label: true,
+        colliders: Vec::new(),
     };
     let (per_label, per_label_env_steps) =
         search_labels(&ctx, &train, &train_index, &sizes, &mut rng, log)?;
@@ -651,6 +710,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
             population: p,
             elite: req.elite,
             per_label: false,
+            colliders: Vec::new(),
         };
         Some(fit_object(&ctx, &train, &search, &mut rng, log)?)
     } else {
@@ -754,5 +814,26 @@ mod tests {
         assert!(early_more_contacts > early);
         let nan_contacts = search_score(&result(false, 2, f64::NAN), &protocol);
         assert!(nan_contacts.is_finite());
+    }
+
+    #[test]
+    fn colliders_must_be_mesh_collision_names_for_a_per_label_search() {
+        let mut search = BaseSearch {
+            generations: 1,
+            per_label: true,
+            colliders: vec!["hull".into(), "trimesh".into()],
+            ..BaseSearch::default()
+        };
+        search.validate().unwrap();
+        search.colliders.push("box".into());
+        let e = format!("{:#}", search.validate().unwrap_err());
+        assert!(
+            e.contains("base_search.colliders") && e.contains("'box'"),
+            "{e}"
+        );
+        search.colliders.pop();
+        search.per_label = false;
+        let e = search.validate().unwrap_err().to_string();
+        assert!(e.contains("base_search.per_label"), "{e}");
     }
 }

@@ -30,7 +30,7 @@ use crate::run::labels::load_labels;
 use crate::run::metrics::{truncate_csv, IterationMetrics};
 use crate::run::policy::{load_policy, MOTION_POLICY_FILE};
 use crate::run::run_dir::{newest_checkpoint, RunInputs, RunLock};
-use crate::run::search::{fit_base_controller, fit_label_controllers};
+use crate::run::search::{fit_base_controller, fit_label_controllers_and_collider};
 use crate::run::tensorboard::EventWriter;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
@@ -126,9 +126,11 @@ impl Trainer {
             let (search, data) = (cfg.base_search.clone(), data_dir.as_deref());
             let mut log = |line: &str| eprintln!("{line}");
             search_env_steps = if search.per_label {
-                let fit = fit_label_controllers(&cfg, &labels, data, threads, &search, &mut log)?;
+                let (fit, collider) = fit_label_controllers_and_collider(
+                    &cfg, &labels, data, threads, &search, &mut log,
+                )?;
                 eprintln!(
-                    "base search: {}/{} labels held by their own controller, {:.2} M env steps, {:.0} s",
+                    "base search: {}/{} labels held by their own controller ({collider} colliders), {:.2} M env steps, {:.0} s",
                     fit.held,
                     labels.len(),
                     fit.env_steps as f64 * 1e-6,
@@ -137,6 +139,7 @@ impl Trainer {
                 if let Some(r) = &mut cfg.task.base_residual {
                     r.per_label = fit.per_label;
                 }
+                cfg.mesh_collision = collider;
                 fit.env_steps
             } else {
                 let fit = fit_base_controller(&cfg, &labels, data, threads, &search, &mut log)?;

@@ -243,7 +243,10 @@ pub fn start_or_resume(
             inputs.object
         );
         old.iterations = cfg.iterations;
-        let (a, b) = (serde_json::to_value(&old)?, serde_json::to_value(cfg)?);
+        let (a, b) = (
+            serde_json::to_value(settings_of(&old, cfg))?,
+            serde_json::to_value(cfg)?,
+        );
         if a != b {
             let key = crate::io::json::differing_key(&a, &b).unwrap_or_default();
             anyhow::bail!(
@@ -262,6 +265,27 @@ pub fn start_or_resume(
     };
     let lock = create_run_dir(dir, cfg, inputs, existing)?;
     Ok((lock, cfg.clone(), Start::Fresh { from }))
+}
+
+/// `run`'s config with what its base search wrote into it (the fitted controllers, the chosen
+/// collider) put back to the command's `cfg`: the settings a resume must agree on.
+fn settings_of(run: &TrainConfig, cfg: &TrainConfig) -> TrainConfig {
+    let mut settings = run.clone();
+    if run.base_search.generations == 0 {
+        return settings;
+    }
+    if !run.base_search.colliders.is_empty() {
+        settings.mesh_collision = cfg.mesh_collision.clone();
+    }
+    if let (Some(fitted), Some(given)) = (&mut settings.task.base_residual, &cfg.task.base_residual)
+    {
+        if run.base_search.per_label {
+            fitted.per_label = given.per_label.clone();
+        } else {
+            fitted.base = given.base;
+        }
+    }
+    settings
 }
 
 /// Whether the run directory holds a checkpoint file.
