@@ -610,6 +610,7 @@ fn the_base_residual_starts_at_the_base_and_stays_within_its_bound() {
         approach: ExpertApproach::Flat,
         rotation_guidance: 0.5,
         translation_gain: 2.0,
+        approach_open_rad: 0.0,
     };
     let residual = BaseResidual {
         base,
@@ -672,6 +673,7 @@ fn the_translation_gain_boosts_the_wrist_toward_its_guided_target() {
         approach: ExpertApproach::Start,
         rotation_guidance: 1.0,
         translation_gain: 0.0,
+        approach_open_rad: 0.0,
     };
     let gain = 3.0;
     let boosted = BaseController {
@@ -703,6 +705,60 @@ fn the_translation_gain_boosts_the_wrist_toward_its_guided_target() {
     assert!(largest > 1e-3, "the boost moved a target: {largest} m");
 }
 
+/// The base controller's approach opening lowers each finger joint's flexion target (z for the
+/// four fingers, x for the thumb) by `approach_open_rad` before the close step (within the
+/// joint's limits), and nothing else; from the close step on the targets are those of the
+/// controller without it.
+#[test]
+fn the_approach_opening_extends_the_flexion_targets_until_the_close() {
+    use dgrasp::env::base_controller::BaseController;
+    use dgrasp::env::config::{ExpertApproach, GraspTaskConfig};
+    use dgrasp::env::grasp_env::{Episode, Start};
+    let plain = BaseController {
+        close_step: 3,
+        squeeze_rad: [0.05; 5],
+        wrist_offset_m: [0.0; 3],
+        approach: ExpertApproach::Start,
+        rotation_guidance: 1.0,
+        translation_gain: 3.0,
+        approach_open_rad: 0.0,
+    };
+    let open = 0.2;
+    let opened = BaseController {
+        approach_open_rad: open,
+        ..plain
+    };
+    let limits = HandModel::builtin_mano().dof_limits();
+    let (_, mut venv) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
+    venv.reset(Start::Approach { noise: false }, |_| Episode::Training)
+        .unwrap();
+    let mut lowered = 0;
+    for step in 0..5 {
+        let env = &venv.envs()[0];
+        let held = env.pd_targets(&plain.action(env));
+        let t = env.pd_targets(&opened.action(env));
+        assert_eq!(&t[..6], &held[..6], "step {step}: the wrist is untouched");
+        for k in 6..t.len() {
+            let finger = (k - 6) / 9;
+            let flexion = (k - 6) % 3 == if finger == 4 { 0 } else { 2 };
+            let want = if step < 3 && flexion {
+                lowered += usize::from(held[k] - open > limits[k][0]);
+                (held[k] - open).max(limits[k][0])
+            } else {
+                held[k]
+            };
+            assert!(
+                (t[k] - want).abs() < 1e-6,
+                "step {step}, coordinate {k}: {} vs {want}",
+                t[k]
+            );
+        }
+        let a = opened.action(env);
+        venv.step(&a).unwrap();
+    }
+    assert!(lowered > 0, "some flexion target moved by the full opening");
+}
+
 /// `task.base_residual.per_label`: each environment acts around the controller of the label
 /// whose keypoints lie nearest its own — a training label's own controller, and for a label
 /// not in the table (here a copy moved 2 mm) the nearest one's that held — and a zero action is
@@ -720,6 +776,7 @@ fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
         approach: ExpertApproach::Start,
         rotation_guidance: 0.0,
         translation_gain: 0.0,
+        approach_open_rad: 0.0,
     };
     let (set, _) = demo_venv(&GraspTaskConfig::default(), 1, 1, 3);
     let own = [controller(0, 0.3), controller(0, -0.1)];

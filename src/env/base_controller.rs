@@ -56,6 +56,11 @@ pub struct BaseController {
     /// leaves the guided target as it is.
     #[serde(default)]
     pub translation_gain: f64,
+    /// Radians the approach fingers are opened past `approach` on each joint's flexion
+    /// coordinate (the squeeze's axes, turned the other way) before `close_step`, so the fingers
+    /// clear the object while the wrist arrives. 0 holds them at `approach`.
+    #[serde(default)]
+    pub approach_open_rad: f64,
 }
 
 impl BaseController {
@@ -70,6 +75,7 @@ impl BaseController {
             approach: task.expert_approach_fingers,
             rotation_guidance: 0.0,
             translation_gain: 0.0,
+            approach_open_rad: 0.0,
         }
     }
 
@@ -86,7 +92,8 @@ impl BaseController {
 
     /// The controller of vector `v` ([`Self::to_vector`]'s layout), the close step rounded to
     /// the nearest step at or above 0, the rotation guidance clamped to 0–1; what the vector
-    /// leaves out (the approach fingers, the translation gain) is `template`'s.
+    /// leaves out (the approach fingers and their opening, the translation gain) is
+    /// `template`'s.
     pub fn from_vector(v: &[f64; BASE_PARAMETERS], template: &BaseController) -> Self {
         let mut squeeze_rad = [0.0; FINGERS];
         squeeze_rad.copy_from_slice(&v[1..1 + FINGERS]);
@@ -99,6 +106,7 @@ impl BaseController {
             approach: template.approach,
             rotation_guidance: v[4 + FINGERS].clamp(0.0, 1.0),
             translation_gain: template.translation_gain,
+            approach_open_rad: template.approach_open_rad,
         }
     }
 
@@ -130,16 +138,17 @@ impl BaseController {
             }
         }
         for (k, v) in a.iter_mut().enumerate().skip(6) {
+            let finger = (k - 6) / COORDS_PER_FINGER;
+            let flexion_axis = if finger == THUMB { 0 } else { 2 };
+            let flexion = (k - 6) % 3 == flexion_axis;
             let error = if approaching {
-                let open = match self.approach {
+                let held = match self.approach {
                     ExpertApproach::Start => env.initial_finger(k),
                     ExpertApproach::Flat => 0.0,
                 };
-                open - state.q[k]
+                let open = if flexion { self.approach_open_rad } else { 0.0 };
+                held - open - state.q[k]
             } else {
-                let finger = (k - 6) / COORDS_PER_FINGER;
-                let flexion_axis = if finger == THUMB { 0 } else { 2 };
-                let flexion = (k - 6) % 3 == flexion_axis;
                 state.pose_error[k - 3]
                     + if flexion {
                         self.squeeze_rad[finger]
@@ -183,6 +192,7 @@ mod tests {
             approach: ExpertApproach::Flat,
             rotation_guidance: 0.5,
             translation_gain: 3.0,
+            approach_open_rad: 0.2,
         };
         assert_eq!(BaseController::from_vector(&c.to_vector(), &c), c);
         let mut v = c.to_vector();

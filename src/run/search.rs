@@ -202,6 +202,7 @@ impl<'a> Episodes<'a> {
                     approach: cfg.task.expert_approach_fingers,
                     rotation_guidance: 0.0,
                     translation_gain: 0.0,
+                    approach_open_rad: 0.0,
                 }
             }
         };
