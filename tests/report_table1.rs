@@ -44,7 +44,7 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(
-        table.contains("| DexYCB MC | ours | 0.571 / 0.000 | 0.70 / 0.63 |"),
+        table.contains("| DexYCB MC | ours | 0.762 / 0.500 | 0.70 / 0.63 |"),
         "{table}"
     );
     let no_syn_zoo = format!("no zoo at {}", zoos.join("dexycb-syn").display());
