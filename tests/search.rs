@@ -304,3 +304,63 @@ fn the_label_search_run_keeps_the_collider_that_held_more() {
         .count();
     assert_eq!(held, hull.max(trimesh));
 }
+
+/// The per-label search stops a label at its first hold (`base_search.stop_at_first_hold`, the
+/// default): the same controllers as running each label's whole population in one batch, for
+/// fewer environment steps once some label holds before its last candidate.
+#[test]
+fn stopping_at_the_first_hold_finds_the_same_controllers_for_fewer_steps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run_with = |stop: bool| -> (serde_json::Value, u64) {
+        let out = tmp.path().join(format!("run-{stop}"));
+        let log = dgrasp_ok([
+            "train-grasp",
+            "--config",
+            "configs/train-grasp-label-search.json",
+            "--labels",
+            "assets/labels/demo_labels.npz",
+            "--object",
+            "102",
+            "--set",
+            "base_search.population=6",
+            "--set",
+            "base_search.elite=1",
+            "--set",
+            &format!("base_search.stop_at_first_hold={stop}"),
+            "--threads",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let steps: u64 = log
+            .lines()
+            .find_map(|l| l.strip_prefix("collider hull: "))
+            .and_then(|l| l.split(", ").nth(1))
+            .and_then(|s| s.strip_suffix(" env steps"))
+            .unwrap_or_else(|| panic!("no env steps in the collider line: {log}"))
+            .parse()
+            .unwrap();
+        let cfg: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap())
+                .unwrap();
+        (cfg["task"]["base_residual"]["per_label"].clone(), steps)
+    };
+    let (staged, staged_steps) = run_with(true);
+    let (whole, whole_steps) = run_with(false);
+    assert_eq!(staged, whole);
+    let held: Vec<bool> = staged
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["held"].as_bool().unwrap())
+        .collect();
+    assert!(
+        held.iter().any(|&h| h),
+        "some label holds: the test can tell"
+    );
+    // 8 labels × 6 candidates × one episode's control steps, less what the held labels skipped.
+    assert!(
+        staged_steps < whole_steps,
+        "{staged_steps} vs {whole_steps}"
+    );
+}

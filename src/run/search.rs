@@ -338,6 +338,12 @@ pub struct BaseSearch {
     /// tie) as its `mesh_collision`. Empty, or an object without a mesh: the run's
     /// `mesh_collision` alone.
     pub colliders: Vec<String>,
+    /// Run each generation's candidates in rounds of doubling size (1, 1, 2, 4, …) and drop a
+    /// label from the generation at its first hold. The controllers found are the same as with
+    /// the whole population in one batch (a held label keeps its first holding candidate, and a
+    /// held label is never searched again), for fewer environment steps; `false` runs a
+    /// generation as one batch (more environments in flight, which suits many threads).
+    pub stop_at_first_hold: bool,
 }
 
 impl Default for BaseSearch {
@@ -348,6 +354,7 @@ impl Default for BaseSearch {
             elite: 4,
             per_label: false,
             colliders: Vec::new(),
+            stop_at_first_hold: true,
         }
     }
 }
@@ -458,9 +465,10 @@ pub fn fit_label_controllers_and_collider(
         with.mesh_collision = name.clone();
         let fit = fit_label_controllers(&with, labels, data, threads, search, log)?;
         log(&format!(
-            "collider {name}: {}/{} labels held, {:.0} s",
+            "collider {name}: {}/{} labels held, {} env steps, {:.0} s",
             fit.held,
             labels.len(),
+            fit.env_steps,
             fit.seconds
         ));
         env_steps += fit.env_steps;
@@ -563,8 +571,8 @@ fn fit_object(
 
 /// Searches every label of `train` (file indices `index`) for its own controller: `sizes`'
 /// generations of the cross-entropy method from the start controller, each label's population
-/// in one batch of environments, a label leaving the search once it holds. Returns each label's
-/// best and the environment steps taken.
+/// in batches of environments ([`candidate_rounds`]), a label leaving the search once it holds.
+/// Returns each label's best and the environment steps taken.
 fn search_labels(
     ctx: &Episodes,
     train: &[GraspLabel],
@@ -598,31 +606,52 @@ fn search_labels(
         }
         let candidates: Vec<Vec<Vec<f64>>> =
             open.iter().map(|&k| searches[k].sample(p, rng)).collect();
-        let controllers = ctx.controllers(candidates.iter().flatten());
-        let batch: Vec<GraspLabel> = open
-            .iter()
-            .flat_map(|&k| std::iter::repeat_n(train[k].clone(), p))
-            .collect();
-        let results = ctx.run(&batch, &controllers)?;
-        env_steps += batch.len() as u64 * ctx.steps();
-        for (j, &k) in open.iter().enumerate() {
-            let scores: Vec<f64> = results[j * p..(j + 1) * p]
-                .iter()
-                .map(|r| search_score(r, &ctx.protocol))
+        let controllers: Vec<Vec<BaseController>> =
+            candidates.iter().map(|c| ctx.controllers(c)).collect();
+        let mut scores: Vec<Vec<f64>> = vec![Vec::with_capacity(p); open.len()];
+        for round in candidate_rounds(p, sizes.stop_at_first_hold) {
+            // This generation's labels not yet held (indices into `open`).
+            let live: Vec<usize> = (0..open.len())
+                .filter(|&j| !per_label[open[j]].held)
                 .collect();
-            let s = &mut per_label[k];
-            for (i, &score) in scores.iter().enumerate() {
-                if score > s.score {
-                    s.score = score;
-                    s.controller = controllers[j * p + i];
-                }
-                if score >= 2.0 && !s.held {
-                    s.held = true;
-                    s.held_at_generation = Some(generation);
-                    s.env_steps_to_hold = Some((generation as u64 + 1) * p as u64 * ctx.steps());
+            if live.is_empty() {
+                break;
+            }
+            let n = round.len();
+            let batch: Vec<GraspLabel> = live
+                .iter()
+                .flat_map(|&j| std::iter::repeat_n(train[open[j]].clone(), n))
+                .collect();
+            let acting: Vec<BaseController> = live
+                .iter()
+                .flat_map(|&j| controllers[j][round.clone()].iter().copied())
+                .collect();
+            let results = ctx.run(&batch, &acting)?;
+            env_steps += batch.len() as u64 * ctx.steps();
+            for (b, &j) in live.iter().enumerate() {
+                let s = &mut per_label[open[j]];
+                for (i, r) in round.clone().zip(&results[b * n..(b + 1) * n]) {
+                    let score = search_score(r, &ctx.protocol);
+                    scores[j].push(score);
+                    if score > s.score {
+                        s.score = score;
+                        s.controller = controllers[j][i];
+                    }
+                    if score >= 2.0 && !s.held {
+                        s.held = true;
+                        s.held_at_generation = Some(generation);
+                        let run = (generation * p + round.end) as u64;
+                        s.env_steps_to_hold = Some(run * ctx.steps());
+                    }
                 }
             }
-            searches[k].update(&candidates[j], &scores, sizes.elite);
+        }
+        // A held label leaves the search, so only the others' spreads are refitted (each of
+        // them scored its whole population).
+        for (j, &k) in open.iter().enumerate() {
+            if !per_label[k].held {
+                searches[k].update(&candidates[j], &scores[j], sizes.elite);
+            }
         }
         let held = per_label.iter().filter(|s| s.held).count();
         log(&format!(
@@ -633,6 +662,23 @@ fn search_labels(
         ));
     }
     Ok((per_label, env_steps))
+}
+
+/// The candidate ranges (0-based, in sampling order) a generation of `population` runs as one
+/// batch each: with `stop_at_first_hold` rounds of doubling size, 0..1, 1..2, 2..4, 4..8, …
+/// (the last cut at `population`), else the whole population at once.
+fn candidate_rounds(population: usize, stop_at_first_hold: bool) -> Vec<std::ops::Range<usize>> {
+    if !stop_at_first_hold {
+        return vec![0..population];
+    }
+    let mut rounds = Vec::new();
+    let mut start = 0;
+    while start < population {
+        let end = (2 * start).clamp(start + 1, population);
+        rounds.push(start..end);
+        start = end;
+    }
+    rounds
 }
 
 /// Runs the search of `req`; `log` receives one line per generation.
@@ -685,7 +731,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
         population: p,
         elite: req.elite,
         per_label: true,
-        colliders: Vec::new(),
+        ..BaseSearch::default()
     };
     let (per_label, per_label_env_steps) =
         search_labels(&ctx, &train, &train_index, &sizes, &mut rng, log)?;
@@ -710,8 +756,7 @@ pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<
             generations: req.object_generations,
             population: p,
             elite: req.elite,
-            per_label: false,
-            colliders: Vec::new(),
+            ..BaseSearch::default()
         };
         Some(fit_object(&ctx, &train, &search, &mut rng, log)?)
     } else {
@@ -815,6 +860,16 @@ mod tests {
         assert!(early_more_contacts > early);
         let nan_contacts = search_score(&result(false, 2, f64::NAN), &protocol);
         assert!(nan_contacts.is_finite());
+    }
+
+    #[test]
+    fn candidate_rounds_double_and_cover_the_population_once() {
+        assert_eq!(candidate_rounds(40, false), vec![0..40]);
+        assert_eq!(
+            candidate_rounds(40, true),
+            vec![0..1, 1..2, 2..4, 4..8, 8..16, 16..32, 32..40]
+        );
+        assert_eq!(candidate_rounds(2, true), vec![0..1, 1..2]);
     }
 
     #[test]
