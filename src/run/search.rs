@@ -668,13 +668,14 @@ fn search_labels(
 /// batch each: with `stop_at_first_hold` rounds of doubling size, 0..1, 1..2, 2..4, 4..8, …
 /// (the last cut at `population`), else the whole population at once.
 fn candidate_rounds(population: usize, stop_at_first_hold: bool) -> Vec<std::ops::Range<usize>> {
-    if !stop_at_first_hold {
-        return vec![0..population];
-    }
     let mut rounds = Vec::new();
     let mut start = 0;
     while start < population {
-        let end = (2 * start).clamp(start + 1, population);
+        let end = if stop_at_first_hold {
+            (2 * start).clamp(start + 1, population)
+        } else {
+            population
+        };
         rounds.push(start..end);
         start = end;
     }
@@ -864,12 +865,13 @@ mod tests {
 
     #[test]
     fn candidate_rounds_double_and_cover_the_population_once() {
-        assert_eq!(candidate_rounds(40, false), vec![0..40]);
+        let whole = candidate_rounds(40, false);
+        assert_eq!((whole.len(), whole[0].clone()), (1, 0..40));
         assert_eq!(
             candidate_rounds(40, true),
-            vec![0..1, 1..2, 2..4, 4..8, 8..16, 16..32, 32..40]
+            [0..1, 1..2, 2..4, 4..8, 8..16, 16..32, 32..40]
         );
-        assert_eq!(candidate_rounds(2, true), vec![0..1, 1..2]);
+        assert_eq!(candidate_rounds(2, true), [0..1, 1..2]);
     }
 
     #[test]
