@@ -32,14 +32,14 @@ impl Table1Source {
         }
     }
 
-    /// The zoo directory of our policies for this source (under the zoo root). MC: the
-    /// label-search recipe's zoo (`dexycb-mc/` is the PPO zoo the SYN and IMG zoos started
-    /// from).
+    /// The zoo directory of our policies for this source (under the zoo root). MC and IMG: the
+    /// label-search recipe's zoos (`dexycb-mc/` is the PPO zoo the SYN zoo and the PPO IMG zoo
+    /// `ho3d-img/` started from).
     pub fn zoo(self) -> &'static str {
         match self {
             Self::Mc => "dexycb-mc-label-search",
             Self::Syn => "dexycb-syn",
-            Self::Img => "ho3d-img",
+            Self::Img => "ho3d-img-label-search",
         }
     }
 
@@ -121,7 +121,7 @@ pub struct Table1Request {
     pub sources: Vec<Table1Source>,
     /// Methods, in order.
     pub methods: Vec<Method>,
-    /// The directory holding the zoos (`dexycb-mc-label-search/`, `dexycb-syn/`, `ho3d-img/`).
+    /// The directory holding the zoos (`dexycb-mc-label-search/`, `dexycb-syn/`, `ho3d-img-label-search/`).
     pub zoo_root: PathBuf,
     /// Only this object's labels.
     pub object: Option<u32>,
