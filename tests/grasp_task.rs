@@ -831,6 +831,20 @@ fn per_label_bases_serve_each_label_its_nearest_labels_controller() {
     assert_eq!(to_base.base_for(&moved), to_base.base);
     assert_eq!(to_base.base_for(&set.labels[0].keypoints_object), own[0]);
     assert_eq!(to_base.base_for(&set.labels[1].keypoints_object), own[1]);
+    // `unseen = {controller}`: a training label keeps its own entry, any other label gets the
+    // named controller (not the base the search started from).
+    let named = BaseController {
+        approach_open_rad: 0.15,
+        ..residual.base
+    };
+    let to_named = BaseResidual {
+        unseen: UnseenLabels::Controller(named),
+        ..residual.clone()
+    };
+    assert_eq!(to_named.base_for(&moved), named);
+    assert_ne!(named, to_named.base);
+    assert_eq!(to_named.base_for(&set.labels[0].keypoints_object), own[0]);
+    assert_eq!(to_named.base_for(&set.labels[1].keypoints_object), own[1]);
     let (venv, reference) = around_base_and_reference(&residual, 2);
     let zeros = vec![0.0f32; 51];
     for (i, c) in own.iter().enumerate() {

@@ -37,9 +37,10 @@ pub struct TrainGraspArgs {
     /// `configs/train-grasp-label-search.json` searches each training label its own base
     /// controller in the simulator, starting from a controller that drives the wrist to the
     /// label, a mesh object with the convex hull and with the triangle mesh (the run keeps the
-    /// collider that held more), and serves an unseen label that start (no PPO; 3–7 minutes a
-    /// primitive object at 2 threads, 9–20 a mesh object; the committed MC zoo: 0.574 of the
-    /// training labels against GT+PD's 0.343, 0.352 of the unseen ones against 0.368);
+    /// collider that held more), and serves an unseen label that start with the fingers opened
+    /// 0.15 rad for the approach (no PPO; 3–7 minutes a primitive object at 2 threads, 9–20 a
+    /// mesh object; the committed MC zoo: 0.574 of the training labels against GT+PD's 0.343,
+    /// 0.392 of the unseen ones against 0.368);
     /// `configs/train-grasp-anchored.json`
     /// fits one base controller to the object and trains PPO on a bounded residual around it
     /// (`docs/RESULTS.md`, "The label-search recipe").

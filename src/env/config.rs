@@ -196,7 +196,7 @@ pub struct BaseResidual {
 }
 
 /// The base controller a label-search policy serves a label it was not searched for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum UnseenLabels {
     /// The nearest training label's (mean keypoint distance, object frame) whose controller held
@@ -206,6 +206,10 @@ pub enum UnseenLabels {
     /// `base`, the controller the search started from: found numbers belong to their label
     /// (left out on the training labels they hold no more than the start, `docs/RESULTS.md`).
     Base,
+    /// This controller (`{"controller": {…}}`), chosen apart from the search's start on the
+    /// training labels: e.g. the start with the fingers opened for the approach, which held more
+    /// of the DexYCB MC training labels as one controller for all than the start did.
+    Controller(BaseController),
 }
 
 /// One training label's own base controller and where that label's keypoints lie.
@@ -263,13 +267,19 @@ impl LabelBase {
 impl BaseResidual {
     /// The base controller of a label whose keypoints (object frame, m) are
     /// `keypoints_object`: its own entry of the per-label table; another label's by the
-    /// `unseen` rule; `base` without a table.
+    /// `unseen` rule (without a table: `base`, or the `unseen` controller when one is named).
     pub fn base_for(&self, keypoints_object: &[[f64; 3]]) -> BaseController {
         match self.unseen {
-            UnseenLabels::NearestHeld => LabelBase::serve(&self.per_label, keypoints_object),
-            UnseenLabels::Base => LabelBase::own(&self.per_label, keypoints_object),
+            UnseenLabels::NearestHeld => {
+                LabelBase::serve(&self.per_label, keypoints_object).unwrap_or(self.base)
+            }
+            UnseenLabels::Base => {
+                LabelBase::own(&self.per_label, keypoints_object).unwrap_or(self.base)
+            }
+            UnseenLabels::Controller(c) => {
+                LabelBase::own(&self.per_label, keypoints_object).unwrap_or(c)
+            }
         }
-        .unwrap_or(self.base)
     }
 
     /// The bound of coordinate `k` (0–2 wrist translation, 3–5 wrist rotation, then fingers).
@@ -449,6 +459,9 @@ impl GraspTaskConfig {
                 "rad",
             )?;
             check_base_controller("task.base_residual.base", &r.base)?;
+            if let UnseenLabels::Controller(c) = &r.unseen {
+                check_base_controller("task.base_residual.unseen.controller", c)?;
+            }
             for (i, b) in r.per_label.iter().enumerate() {
                 let key = format!("task.base_residual.per_label[{i}]");
                 check_base_controller(&format!("{key}.controller"), &b.controller)?;
