@@ -1,5 +1,6 @@
 //! The committed zoos (`assets/pretrained/dexycb-mc/`, `dexycb-mc-label-search/`,
-//! `ho3d-img-label-search/`, and `ho3d-img/` and `dexycb-syn/` where present): every
+//! `dexycb-syn-label-search/`, `ho3d-img-label-search/`, and `ho3d-img/` and `dexycb-syn/` where
+//! present): every
 //! entry loads, an entry that carries a checkpoint (`pick-checkpoint --keep-checkpoint`) has a
 //! `policy.json` naming that checkpoint (so the parameters are stored once and `train-grasp
 //! --resume` on the entry continues the run that trained it), all
@@ -16,6 +17,7 @@ fn every_committed_zoo_entry_loads_carries_its_checkpoint_and_is_indexed() {
     let pretrained = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pretrained");
     assert!(check_zoo(&pretrained.join("dexycb-mc")) >= 8);
     assert_eq!(check_zoo(&pretrained.join("dexycb-mc-label-search")), 20);
+    assert_eq!(check_zoo(&pretrained.join("dexycb-syn-label-search")), 20);
     assert_eq!(check_zoo(&pretrained.join("ho3d-img-label-search")), 9);
     for other in ["ho3d-img", "dexycb-syn"] {
         if pretrained.join(other).exists() {

@@ -47,7 +47,10 @@ fn table1_rows_are_the_evaluations_of_their_policies() {
         table.contains("| DexYCB MC | ours | 0.762 / 0.500 | 0.70 / 0.63 |"),
         "{table}"
     );
-    let no_syn_zoo = format!("no zoo at {}", zoos.join("dexycb-syn").display());
+    let no_syn_zoo = format!(
+        "no zoo at {}",
+        zoos.join("dexycb-syn-label-search").display()
+    );
     assert!(table.contains(&no_syn_zoo), "{table}");
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();

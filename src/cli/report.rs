@@ -22,7 +22,8 @@ pub enum ReportCommand {
         /// Methods, comma-separated: pd, ik (MC only), ours.
         #[arg(long, value_enum, value_delimiter = ',', default_value = "pd,ik,ours")]
         methods: Vec<Method>,
-        /// The directory of the zoos (`dexycb-mc-label-search/`, `dexycb-syn/`, `ho3d-img-label-search/`).
+        /// The directory of the zoos (`dexycb-mc-label-search/`, `dexycb-syn-label-search/`,
+        /// `ho3d-img-label-search/`).
         #[arg(long, default_value = "assets/pretrained")]
         zoo_root: PathBuf,
         /// Only this object's labels.

@@ -40,7 +40,9 @@ pub struct TrainGraspArgs {
     /// collider that held more), and serves an unseen label that start with the fingers opened
     /// 0.15 rad for the approach (no PPO; 3–7 minutes a primitive object at 2 threads, 9–20 a
     /// mesh object; the committed MC zoo: 0.574 of the training labels against GT+PD's 0.343,
-    /// 0.392 of the unseen ones against 0.368);
+    /// 0.392 of the unseen ones against 0.368; on the SYN labels, whose hands start inside the
+    /// table, add `--set task.base_residual.base.translation_gain=0 --set
+    /// task.base_residual.unseen=base`, as the committed SYN zoo);
     /// `configs/train-grasp-anchored.json`
     /// fits one base controller to the object and trains PPO on a bounded residual around it
     /// (`docs/RESULTS.md`, "The label-search recipe").

@@ -32,13 +32,13 @@ impl Table1Source {
         }
     }
 
-    /// The zoo directory of our policies for this source (under the zoo root). MC and IMG: the
-    /// label-search recipe's zoos (`dexycb-mc/` is the PPO zoo the SYN zoo and the PPO IMG zoo
-    /// `ho3d-img/` started from).
+    /// The zoo directory of our policies for this source (under the zoo root): the label-search
+    /// recipe's zoos (`dexycb-mc/`, `dexycb-syn/` and `ho3d-img/` are the PPO zoos of the
+    /// reference's recipe).
     pub fn zoo(self) -> &'static str {
         match self {
             Self::Mc => "dexycb-mc-label-search",
-            Self::Syn => "dexycb-syn",
+            Self::Syn => "dexycb-syn-label-search",
             Self::Img => "ho3d-img-label-search",
         }
     }
@@ -121,7 +121,8 @@ pub struct Table1Request {
     pub sources: Vec<Table1Source>,
     /// Methods, in order.
     pub methods: Vec<Method>,
-    /// The directory holding the zoos (`dexycb-mc-label-search/`, `dexycb-syn/`, `ho3d-img-label-search/`).
+    /// The directory holding the zoos (`dexycb-mc-label-search/`, `dexycb-syn-label-search/`,
+    /// `ho3d-img-label-search/`).
     pub zoo_root: PathBuf,
     /// Only this object's labels.
     pub object: Option<u32>,
