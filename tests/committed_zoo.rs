@@ -1,7 +1,6 @@
 //! The committed zoos (`assets/pretrained/dexycb-mc/`, `dexycb-mc-label-search/`,
 //! `dexycb-syn-label-search/`, `ho3d-img-label-search/`, and `ho3d-img/` and `dexycb-syn/` where
-//! present): every
-//! entry loads, an entry that carries a checkpoint (`pick-checkpoint --keep-checkpoint`) has a
+//! present): every entry loads, an entry that carries a checkpoint (`pick-checkpoint --keep-checkpoint`) has a
 //! `policy.json` naming that checkpoint (so the parameters are stored once and `train-grasp
 //! --resume` on the entry continues the run that trained it), all
 //! entries of a zoo share one physics and stability protocol (a zoo is evaluated at one), and the
