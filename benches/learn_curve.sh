@@ -7,7 +7,9 @@
 # train_seconds counts training only (the evaluations are measurement, not learning).
 # Time-to-hold is the first row with train_success >= 0.8.
 # --eval-every 0: one training run with the config's own iterations (e.g. the label-search
-# recipe, whose search is the whole run), then one evaluation.
+# recipe, train-grasp's default, whose search is the whole run), then one evaluation. With
+# --eval-every N > 0 the run is PPO in steps of N iterations: the reference's recipe
+# (`--recipe reference`) unless the train-grasp options name `--recipe` or `--config`.
 #
 # Usage (from the repository root, after `cargo build --release`):
 #   benches/learn_curve.sh --out runs/curve-cracker --object 2 \
@@ -38,6 +40,10 @@ done
 [ -x "$BIN" ] || { echo "learn_curve.sh: $BIN not found (cargo build --release)" >&2; exit 2; }
 RUN="$OUT/run"
 mkdir -p "$OUT"
+RECIPE=()
+if [ "$EVERY" != 0 ] && ! printf '%s\n' "$@" | grep -qx -e --config -e --recipe; then
+  RECIPE=(--recipe reference)
+fi
 CSV="$OUT/curve.csv"
 # The stability test's total success from eval's table (the row named "total", third column).
 success() { awk '$1 == "total" { print $3 }'; }
@@ -67,7 +73,7 @@ while awk -v s="$SPENT" -v b="$BUDGET_S" -v i="$IT" -v m="$MAX_IT" 'BEGIN { exit
   else
     IT=$((IT + EVERY))
     "$BIN" train-grasp --labels "$TRAIN" --object "$OBJECT" --iterations "$IT" --threads "$THREADS" \
-      --set eval_every=0 --set checkpoint_every="$EVERY" --out "$RUN" "$@" > "$OUT/train.log" 2>&1
+      "${RECIPE[@]}" --set eval_every=0 --set checkpoint_every="$EVERY" --out "$RUN" "$@" > "$OUT/train.log" 2>&1
   fi
   T1=$(date +%s.%N)
   SPENT=$(awk -v s="$SPENT" -v a="$T0" -v b="$T1" 'BEGIN { printf "%.1f", s + b - a }')

@@ -78,6 +78,8 @@ fn features_vanish_at_the_label_pose() {
 fn train(dir: &Path, extra: &[&str]) {
     let mut args: Vec<std::ffi::OsString> = [
         "train-grasp",
+        "--recipe",
+        "reference",
         "--object",
         "101",
         "--envs-per-label",
@@ -195,6 +197,59 @@ fn bad_set_keys_are_named() {
         err.contains("learnin_rate") && err.contains("learning_rate"),
         "{err}"
     );
+}
+
+/// The reference's recipe is one named setting away from `train-grasp`'s default (the
+/// label-search recipe, run without `--config` in `tests/search.rs`): `--recipe reference`
+/// starts from `configs/train-grasp.json`; `--recipe` beside `--config` is refused.
+#[test]
+fn the_reference_recipe_is_one_named_setting_away() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("reference");
+    let out = dgrasp([
+        std::ffi::OsString::from("train-grasp"),
+        "--recipe".into(),
+        "reference".into(),
+        "--object".into(),
+        "101".into(),
+        "--iterations".into(),
+        "0".into(),
+        "--threads".into(),
+        "1".into(),
+        "--out".into(),
+        run.clone().into(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read = |p: &Path| -> dgrasp::run::config::TrainConfig {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let mut shipped = read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/train-grasp.json"));
+    assert_ne!(
+        shipped.iterations, 0,
+        "the test can tell --iterations apart"
+    );
+    shipped.iterations = 0;
+    assert_eq!(read(&run.join("config.json")), shipped);
+    let out = dgrasp([
+        std::ffi::OsString::from("train-grasp"),
+        "--recipe".into(),
+        "reference".into(),
+        "--config".into(),
+        "configs/train-grasp.json".into(),
+        "--out".into(),
+        tmp.path().join("never").into(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "a usage error: {err}");
+    assert!(
+        err.contains("--recipe") && err.contains("--config"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("never").exists());
 }
 
 /// `dgrasp train-grasp --resume DIR` with `extra` options, run from `cwd`.

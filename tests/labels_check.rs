@@ -226,6 +226,8 @@ fn eval_and_train_refuse_a_label_that_labels_check_refuses() {
         ];
         let train: Vec<std::ffi::OsString> = vec![
             "train-grasp".into(),
+            "--recipe".into(),
+            "reference".into(),
             "--iterations".into(),
             "1".into(),
             "--labels".into(),

@@ -116,6 +116,8 @@ fn the_demo_motion_policy_reports_its_pinned_motion_evaluation() {
 fn short_runs(dir: &Path) -> serde_json::Value {
     let grasp = dir.join("grasp");
     let tiny = [
+        "--recipe",
+        "reference",
         "--object",
         "101",
         "--envs-per-label",

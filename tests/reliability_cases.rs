@@ -284,7 +284,15 @@ fn run_directories_are_not_overwritten_or_shared() {
     let run = tmp.path().join("run");
     let r = run.to_str().unwrap();
     fn train<'a>(extra: &[&'a str]) -> Vec<&'a str> {
-        let mut args = vec!["train-grasp", "--iterations", "0", "--envs-per-label", "1"];
+        let mut args = vec![
+            "train-grasp",
+            "--recipe",
+            "reference",
+            "--iterations",
+            "0",
+            "--envs-per-label",
+            "1",
+        ];
         args.extend_from_slice(extra);
         args
     }
@@ -940,6 +948,8 @@ fn causes_of_non_finite_actions_are_named_where_they_enter() {
     let run = tmp.path().join("run");
     dgrasp_ok([
         "train-grasp",
+        "--recipe",
+        "reference",
         "--iterations",
         "0",
         "--envs-per-label",

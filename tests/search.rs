@@ -93,8 +93,9 @@ fn the_search_refuses_a_missing_object_and_bad_sizes() {
     }
 }
 
-/// The label-search recipe (`configs/train-grasp-label-search.json`): its search is the one
-/// `dgrasp search --config` of the same file runs (the same start and seed find the same
+/// The label-search recipe (`configs/train-grasp-label-search.json`, `train-grasp`'s default
+/// recipe: the run below gives no `--config`): its search is the one `dgrasp search --config`
+/// of the preset runs (the same start and seed find the same
 /// controllers: the run's own action mapping
 /// around a base does not leak into the candidates' episodes), and the run, evaluated on its
 /// training labels, holds exactly the labels its search held.
@@ -128,8 +129,6 @@ fn the_label_search_run_serves_what_its_search_found() {
     ]);
     let log = dgrasp_ok([
         "train-grasp",
-        "--config",
-        "configs/train-grasp-label-search.json",
         "--labels",
         demo,
         "--object",

@@ -152,6 +152,8 @@ fn sharded_training_gives_each_object_its_run_and_a_rerun_continues_it() {
     let tmp = tempfile::tempdir().unwrap();
     let zoo = tmp.path().join("zoo");
     let tiny = [
+        "--recipe",
+        "reference",
         "--envs-per-label",
         "1",
         "--set",

@@ -14,6 +14,8 @@ use std::path::Path;
 fn train_from(from: &Path, out: &Path, object: &str, iterations: &str) -> Vec<OsString> {
     [
         "train-grasp".as_ref(),
+        "--recipe".as_ref(),
+        "reference".as_ref(),
         "--from".as_ref(),
         from.as_os_str(),
         "--object".as_ref(),

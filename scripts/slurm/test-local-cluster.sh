@@ -142,7 +142,7 @@ eval_s=$(seconds "$t0" "$t1")
 echo "evaluation: 4 shards + merge, submit to merged result ${eval_s} s; identical to the unsharded eval"
 
 # 2. The training array: objects 101 and 102 of the demo labels, one iteration each.
-tiny="--envs-per-label 1 --iterations 1 --set task.grasp_steps=6 --set task.trail_steps=6 --set eval_every=1 --set checkpoint_every=1"
+tiny="--recipe reference --envs-per-label 1 --iterations 1 --set task.grasp_steps=6 --set task.trail_steps=6 --set eval_every=1 --set checkpoint_every=1"
 t0=$(date +%s%N)
 job=$(cd "$work" && LABELS="$repo/assets/labels/demo_labels.npz" ZOO="$work/zoo" DGRASP_ARGS="$tiny --shard-order strided" \
   sbatch --parsable --export=ALL --array=0-1 --cpus-per-task=1 "$repo/scripts/slurm/train-zoo.sbatch")

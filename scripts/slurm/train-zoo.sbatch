@@ -10,7 +10,8 @@
 #   DGRASP        the binary                       (default: target/release/dgrasp)
 #   LABELS        the label file                   (default: ../shared/data/labels/dexycb_train_labels.npz)
 #   ZOO           the zoo's root directory         (default: runs/zoo)
-#   DGRASP_ARGS   more train-grasp options, e.g. "--iterations 300 --set checkpoint_every=5"
+#   DGRASP_ARGS   more train-grasp options (default recipe: the label search), e.g.
+#                 "--recipe reference --iterations 300 --set checkpoint_every=5"
 #SBATCH --job-name=dgrasp-zoo
 #SBATCH --cpus-per-task=8
 #SBATCH --requeue

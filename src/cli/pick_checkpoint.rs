@@ -88,7 +88,7 @@ pub fn run(a: PickCheckpointArgs) -> anyhow::Result<()> {
     let continue_with = if picked.kept_checkpoint {
         "train-grasp --resume"
     } else {
-        "train-grasp --from"
+        "train-grasp --recipe reference --from"
     };
     eprintln!(
         "{}: the policy after iteration {} of {} (eval --policy {0}; {continue_with} {0} \

@@ -5,7 +5,7 @@
 use crate::cli::label_source::LabelSource;
 use crate::cli::progress::Progress;
 use crate::cli::threads::Threads;
-use crate::run::config::TrainConfig;
+use crate::run::config::{Recipe, TrainConfig};
 use crate::run::labels::load_labels;
 use crate::run::metrics::IterationMetrics;
 use crate::run::run_dir::{
@@ -32,9 +32,8 @@ pub struct TrainGraspArgs {
     /// Random seed (overrides the config; any 64-bit whole number).
     #[arg(long)]
     seed: Option<u64>,
-    /// A JSON config (same shape as the run dir's `config.json`); default: built-in values, the
-    /// reference's recipe (PPO, ~1.2 × 10⁸ env steps an object in the paper). Presets:
-    /// `configs/train-grasp-label-search.json` searches each training label its own base
+    /// The recipe of a fresh run without `--config`. `label-search` (train-grasp's default,
+    /// `configs/train-grasp-label-search.json`) searches each training label its own base
     /// controller in the simulator, starting from a controller that drives the wrist to the
     /// label, a mesh object with the convex hull and with the triangle mesh (the run keeps the
     /// collider that held more), and serves an unseen label that start with the fingers opened
@@ -42,10 +41,18 @@ pub struct TrainGraspArgs {
     /// mesh object; the committed MC zoo: 0.574 of the training labels against GT+PD's 0.343,
     /// 0.392 of the unseen ones against 0.368; on the SYN labels, whose hands start inside the
     /// table, add `--set task.base_residual.base.translation_gain=0 --set
-    /// task.base_residual.unseen=base`, as the committed SYN zoo);
-    /// `configs/train-grasp-anchored.json`
-    /// fits one base controller to the object and trains PPO on a bounded residual around it
-    /// (`docs/RESULTS.md`, "The label-search recipe").
+    /// task.base_residual.unseen=base`, as the committed SYN zoo; on the IMG labels `--set
+    /// task.initial_fingers=flat`, as the committed IMG zoo). `reference` (train-motion's
+    /// default, `configs/train-grasp.json`) is the reference's PPO recipe (the paper's figures
+    /// took it about 1.2 × 10⁸ env steps an object, 30 minutes here are 1.1–1.9 M; its MC zoo
+    /// `dexycb-mc` holds 0.316 / 0.176). `--iterations N` trains PPO for N iterations after
+    /// either.
+    #[arg(long, value_enum, conflicts_with = "config")]
+    recipe: Option<Recipe>,
+    /// A JSON config (same shape as the run dir's `config.json`) instead of a recipe's. Presets
+    /// beside the two recipes': `configs/train-grasp-anchored.json` fits one base controller to
+    /// the object and trains PPO on a bounded residual around it (`docs/RESULTS.md`, "The
+    /// label-search recipe").
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override one config value, e.g. `--set ppo.learning_rate=0.001` (repeatable).
@@ -80,14 +87,19 @@ pub struct TrainGraspArgs {
 
 /// Runs `dgrasp train-grasp`.
 pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
-    train(args, "train-grasp", &[])
+    train(args, "train-grasp", Recipe::LabelSearch, &[])
 }
 
 /// Runs `dgrasp train-motion`: `train-grasp` with the motion phase on (240 steps after the
 /// grasp phase toward targets sampled in the easy ranges, unless `--set task.motion.…` says
 /// otherwise), usually continuing a grasp policy given by `--from`.
 pub fn run_motion(args: TrainGraspArgs) -> anyhow::Result<()> {
-    train(args, "train-motion", &["task.motion.steps=240"])
+    train(
+        args,
+        "train-motion",
+        Recipe::Reference,
+        &["task.motion.steps=240"],
+    )
 }
 
 /// `--resume` continues a run with its own settings: options that would change them are
@@ -96,6 +108,7 @@ fn refuse_resume_conflicts(args: &TrainGraspArgs) -> anyhow::Result<()> {
     let conflicts: Vec<&str> = [
         ("--set", !args.sets.is_empty()),
         ("--config", args.config.is_some()),
+        ("--recipe", args.recipe.is_some()),
         ("--seed", args.seed.is_some()),
         ("--envs-per-label", args.envs_per_label.is_some()),
         ("--labels", args.source.labels.is_some()),
@@ -129,7 +142,7 @@ struct Prepared {
 }
 
 /// The run directory, config and inputs of a new run (created on disk) or of the run to resume.
-fn prepare(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<Prepared> {
+fn prepare(args: &TrainGraspArgs, recipe: Recipe, preset: &[&str]) -> anyhow::Result<Prepared> {
     if let Some(dir) = &args.resume {
         refuse_resume_conflicts(args)?;
         let lock = RunLock::acquire(dir)?;
@@ -145,7 +158,7 @@ fn prepare(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<Prepared> {
             start: Start::Resume,
         });
     }
-    let cfg = fresh_config(args, preset)?;
+    let cfg = fresh_config(args, recipe, preset)?;
     let dir = args.out.clone().unwrap_or_else(default_run_dir);
     let labels = args.source.label_file()?;
     // Labels that do not load make no run directory.
@@ -174,15 +187,21 @@ fn prepare(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<Prepared> {
     })
 }
 
-/// The config of a new run: `--config` or the built-in one, the preset and `--set` overrides,
-/// then `--iterations`, `--envs-per-label` and `--seed`, range-checked.
-fn fresh_config(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<TrainConfig> {
+/// The config of a new run: `--config` or the recipe's (`--recipe`, else the command's
+/// `recipe`), the preset and `--set` overrides, then `--iterations`, `--envs-per-label` and
+/// `--seed`, range-checked.
+fn fresh_config(
+    args: &TrainGraspArgs,
+    recipe: Recipe,
+    preset: &[&str],
+) -> anyhow::Result<TrainConfig> {
     let sets: Vec<&str> = preset
         .iter()
         .copied()
         .chain(args.sets.iter().map(String::as_str))
         .collect();
-    let mut cfg = TrainConfig::resolve(args.config.as_deref(), &sets)?;
+    let recipe = args.recipe.unwrap_or(recipe);
+    let mut cfg = TrainConfig::resolve(args.config.as_deref(), recipe, &sets)?;
     if let Some(n) = args.iterations {
         cfg.iterations = n;
     }
@@ -196,11 +215,17 @@ fn fresh_config(args: &TrainGraspArgs, preset: &[&str]) -> anyhow::Result<TrainC
     Ok(cfg)
 }
 
-fn train(args: TrainGraspArgs, command: &str, preset: &[&str]) -> anyhow::Result<()> {
+/// Trains `args` as `command`, whose recipe without `--recipe` or `--config` is `recipe`.
+fn train(
+    args: TrainGraspArgs,
+    command: &str,
+    recipe: Recipe,
+    preset: &[&str],
+) -> anyhow::Result<()> {
     if let Some(spec) = &args.shard {
-        return train_shard(&args, spec, command, preset);
+        return train_shard(&args, spec, command, recipe, preset);
     }
-    let p = prepare(&args, preset)?;
+    let p = prepare(&args, recipe, preset)?;
     let threads = args.threads.count()?;
     train_run(&p.dir, p.lock, p.cfg, &p.inputs, threads, p.start, command)
 }
@@ -211,6 +236,7 @@ fn train_shard(
     args: &TrainGraspArgs,
     spec: &str,
     command: &str,
+    recipe: Recipe,
     preset: &[&str],
 ) -> anyhow::Result<()> {
     for (flag, given) in [
@@ -229,7 +255,7 @@ fn train_shard(
         )
     })?;
     let shard = Shard::parse(spec, args.shard_order, |k| std::env::var(k).ok())?;
-    let cfg = fresh_config(args, preset)?;
+    let cfg = fresh_config(args, recipe, preset)?;
     let labels = args.source.label_file()?;
     let runs = object_runs(&labels, args.source.objects.as_deref(), root, &shard)?;
     eprintln!(

@@ -218,16 +218,42 @@ impl TrainConfig {
     }
 }
 
+/// The recipe a fresh run starts from when no config file is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Recipe {
+    /// `configs/train-grasp-label-search.json`: a base controller searched in the simulator for
+    /// every training label, served to an unseen label by a start controller; no PPO.
+    LabelSearch,
+    /// `configs/train-grasp.json`, the built-in defaults: the reference's PPO recipe
+    /// (the release's `cfg.yaml` and `ppo.py` values).
+    Reference,
+}
+
+/// The label-search preset, as committed.
+const LABEL_SEARCH_PRESET: &str = include_str!("../../configs/train-grasp-label-search.json");
+
+impl Recipe {
+    /// The recipe's config.
+    pub fn config(self) -> anyhow::Result<TrainConfig> {
+        match self {
+            Self::Reference => Ok(TrainConfig::default()),
+            Self::LabelSearch => serde_json::from_str(LABEL_SEARCH_PRESET).context(
+                "configs/train-grasp-label-search.json (built in): not a train-grasp config",
+            ),
+        }
+    }
+}
+
 impl TrainConfig {
-    /// The config read from `file` (default: the built-in values), with `sets` (`key.path=value`,
-    /// in order) applied on top, not yet validated (the caller may still change fields).
-    pub fn resolve(file: Option<&Path>, sets: &[&str]) -> anyhow::Result<Self> {
+    /// The config read from `file` (default: `recipe`'s), with `sets` (`key.path=value`, in
+    /// order) applied on top, not yet validated (the caller may still change fields).
+    pub fn resolve(file: Option<&Path>, recipe: Recipe, sets: &[&str]) -> anyhow::Result<Self> {
         let base = match file {
             // Read as the config itself (not through a JSON value, which would keep the last
             // of two equal keys): a key given twice is refused, as in a run's config.json.
             Some(p) => read_json::<Self>(p)
                 .with_context(|| format!("{}: not a train-grasp config", p.display()))?,
-            None => Self::default(),
+            None => recipe.config()?,
         };
         base.with_sets(sets)
     }
@@ -323,9 +349,7 @@ mod tests {
     /// the defaults cannot leave it behind unnoticed.
     #[test]
     fn the_label_search_preset_differs_from_the_defaults_by_its_recipe_only() {
-        let preset: TrainConfig =
-            serde_json::from_str(include_str!("../../configs/train-grasp-label-search.json"))
-                .expect("configs/train-grasp-label-search.json parses as a train-grasp config");
+        let preset = super::Recipe::LabelSearch.config().unwrap();
         preset.validate().unwrap();
         assert!(preset.base_search.per_label && preset.base_search.generations > 0);
         assert_eq!(preset.iterations, 0);

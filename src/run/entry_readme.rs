@@ -115,7 +115,7 @@ pub fn entry_readme(f: &EntryFacts) -> String {
         (
             "`policy.json` holds the networks (no optimiser state: a new run starts from them)",
             format!(
-                "dgrasp train-grasp --from {} --labels {}{only} --out NEW",
+                "dgrasp train-grasp --recipe reference --from {} --labels {}{only} --iterations N --out NEW",
                 f.out.display(),
                 f.labels
             ),
@@ -243,7 +243,8 @@ mod tests {
             ..facts
         });
         assert!(light.contains(
-            "    dgrasp train-grasp --from z/e --labels dexycb_train_labels --object 2 --out NEW\n"
+            "    dgrasp train-grasp --recipe reference --from z/e --labels dexycb_train_labels --object 2 \
+             --iterations N --out NEW\n"
         ));
         assert!(!light.contains("--resume"));
     }

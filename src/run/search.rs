@@ -19,7 +19,7 @@ use crate::eval::grasp_test::{GraspTestResult, StabilityProtocol};
 use crate::eval::runner::{grasp_stability, Controller};
 use crate::rl::cem::Cem;
 use crate::rng::Rng;
-use crate::run::config::{mesh_collision, TrainConfig};
+use crate::run::config::{mesh_collision, Recipe, TrainConfig};
 use crate::run::labels::load_label_selection;
 use crate::sim::hand_model::HandModel;
 use anyhow::Context;
@@ -685,7 +685,7 @@ fn candidate_rounds(population: usize, stop_at_first_hold: bool) -> Vec<std::ops
 /// Runs the search of `req`; `log` receives one line per generation.
 pub fn search(req: &SearchRequest, log: &mut dyn FnMut(&str)) -> anyhow::Result<SearchReport> {
     let sets: Vec<&str> = req.sets.iter().map(String::as_str).collect();
-    let cfg = TrainConfig::resolve(req.config.as_deref(), &sets)?;
+    let cfg = TrainConfig::resolve(req.config.as_deref(), Recipe::Reference, &sets)?;
     cfg.validate()?;
     anyhow::ensure!(
         req.population >= 2,
