@@ -98,7 +98,10 @@ fn the_search_refuses_a_missing_object_and_bad_sizes() {
 /// of the preset runs (the same start and seed find the same
 /// controllers: the run's own action mapping
 /// around a base does not leak into the candidates' episodes), and the run, evaluated on its
-/// training labels, holds exactly the labels its search held.
+/// training labels, holds exactly the labels its search held. With `base_search.pick_unseen`
+/// the unseen labels' controller is the configured one or a held label's, holds at least as many
+/// training labels as one controller for all as the configured one, and holds as many as the
+/// run says when every label is served it.
 #[test]
 fn the_label_search_run_serves_what_its_search_found() {
     let tmp = tempfile::tempdir().unwrap();
@@ -137,6 +140,8 @@ fn the_label_search_run_serves_what_its_search_found() {
         "base_search.population=4",
         "--set",
         "base_search.elite=1",
+        "--set",
+        "base_search.pick_unseen=true",
         "--threads",
         "2",
         "--out",
@@ -189,6 +194,69 @@ fn the_label_search_run_serves_what_its_search_found() {
         "some label holds: the test can tell"
     );
     assert_eq!(held(&eval, "per_label", "success"), by_search);
+
+    // The unseen labels' controller: the configured one or a held label's.
+    type Controller = dgrasp::env::base_controller::BaseController;
+    let controller =
+        |v: &serde_json::Value| -> Controller { serde_json::from_value(v.clone()).unwrap() };
+    let preset = read(std::path::Path::new(
+        "configs/train-grasp-label-search.json",
+    ));
+    let configured = controller(&preset["task"]["base_residual"]["unseen"]["controller"]);
+    let picked = &cfg["task"]["base_residual"]["unseen"]["controller"];
+    let held_controllers: Vec<Controller> = served
+        .iter()
+        .zip(&by_search)
+        .filter(|(_, &h)| h)
+        .map(|(c, _)| controller(c))
+        .collect();
+    assert!(
+        controller(picked) == configured || held_controllers.contains(&controller(picked)),
+        "{picked}"
+    );
+    let line = log
+        .lines()
+        .find(|l| l.starts_with("unseen labels: "))
+        .unwrap_or_else(|| panic!("no pick line: {log}"));
+    let number_after = |key: &str| -> usize {
+        let rest = &line[line.find(key).unwrap() + key.len()..];
+        rest[..rest.find(|c: char| !c.is_ascii_digit()).unwrap()]
+            .parse()
+            .unwrap()
+    };
+    let (picked_held, configured_held) = (number_after("holds "), number_after("configured one "));
+    assert!(picked_held >= configured_held, "{line}");
+    // Served to every label, the picked controller holds what the run said.
+    let every = tmp.path().join("every");
+    common::copy_dir(&run, &every);
+    let mut every_cfg = cfg.clone();
+    for entry in every_cfg["task"]["base_residual"]["per_label"]
+        .as_array_mut()
+        .unwrap()
+    {
+        entry["controller"] = picked.clone();
+    }
+    std::fs::write(every.join("config.json"), every_cfg.to_string()).unwrap();
+    let every_eval = tmp.path().join("every.json");
+    dgrasp_ok([
+        "eval",
+        "--policy",
+        every.to_str().unwrap(),
+        "--labels",
+        demo,
+        "--object",
+        "102",
+        "--threads",
+        "2",
+        "--json",
+        every_eval.to_str().unwrap(),
+    ]);
+    let every_held = held(&read(&every_eval), "per_label", "success");
+    assert_eq!(
+        every_held.iter().filter(|&&h| h).count(),
+        picked_held,
+        "{line}"
+    );
 }
 
 /// A label-search shard run again (a requeued Slurm task) resumes its finished runs: what the

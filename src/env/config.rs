@@ -282,6 +282,16 @@ impl BaseResidual {
         }
     }
 
+    /// The controller the `unseen` rule names for every label off the table (`base`, or the
+    /// `unseen` controller); None for `nearest_held`, which depends on the label.
+    pub fn unseen_controller(&self) -> Option<BaseController> {
+        match self.unseen {
+            UnseenLabels::NearestHeld => None,
+            UnseenLabels::Base => Some(self.base),
+            UnseenLabels::Controller(c) => Some(c),
+        }
+    }
+
     /// The bound of coordinate `k` (0–2 wrist translation, 3–5 wrist rotation, then fingers).
     pub fn bound(&self, k: usize) -> f64 {
         match k {

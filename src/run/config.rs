@@ -182,6 +182,16 @@ impl TrainConfig {
             "base_search.generations: the search fits task.base_residual.base; set \
              task.base_residual (or base_search.generations = 0)"
         );
+        anyhow::ensure!(
+            !self.base_search.pick_unseen
+                || self
+                    .task
+                    .base_residual
+                    .as_ref()
+                    .is_some_and(|r| r.unseen_controller().is_some()),
+            "base_search.pick_unseen: picks a controller against task.base_residual.unseen's; \
+             set unseen to base or {{\"controller\": …}} (nearest_held names none)"
+        );
         Ok(())
     }
 
@@ -333,6 +343,32 @@ mod tests {
         cfg.curriculum.label_start_share = 1.5;
         let e = cfg.validate().unwrap_err().to_string();
         assert!(e.contains("curriculum.label_start_share"), "{e}");
+    }
+
+    /// `base_search.pick_unseen` needs a per-label search and an unseen rule that names a
+    /// controller to pick against; either missing is refused naming the key.
+    #[test]
+    fn picking_the_unseen_controller_needs_a_per_label_search_and_a_named_rule() {
+        let preset = super::Recipe::LabelSearch.config().unwrap();
+        let mut cfg = preset.clone();
+        cfg.base_search.pick_unseen = true;
+        cfg.validate().unwrap();
+        cfg.task.base_residual.as_mut().unwrap().unseen =
+            crate::env::config::UnseenLabels::NearestHeld;
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("base_search.pick_unseen") && e.contains("nearest_held"),
+            "{e}"
+        );
+        let mut cfg = preset;
+        cfg.base_search.pick_unseen = true;
+        cfg.base_search.per_label = false;
+        cfg.base_search.colliders.clear();
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("base_search.pick_unseen") && e.contains("per_label"),
+            "{e}"
+        );
     }
 
     /// `configs/train-grasp.json` spells out the built-in defaults (the reference's reward

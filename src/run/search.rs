@@ -344,6 +344,12 @@ pub struct BaseSearch {
     /// held label is never searched again), for fewer environment steps; `false` runs a
     /// generation as one batch (more environments in flight, which suits many threads).
     pub stop_at_first_hold: bool,
+    /// After the per-label search, pick the controller an unseen label is served
+    /// (`task.base_residual.unseen`) on the training labels: each held label's controller and
+    /// the configured unseen one run as one controller for all of them, and the one that holds
+    /// the most (the configured one on a tie) is written as `unseen: {"controller": …}`
+    /// ([`pick_unseen_controller`]). Off: the configured rule stays.
+    pub pick_unseen: bool,
 }
 
 impl Default for BaseSearch {
@@ -355,6 +361,7 @@ impl Default for BaseSearch {
             per_label: false,
             colliders: Vec::new(),
             stop_at_first_hold: true,
+            pick_unseen: false,
         }
     }
 }
@@ -381,6 +388,11 @@ impl BaseSearch {
         for name in &self.colliders {
             mesh_collision(name).context("base_search.colliders")?;
         }
+        anyhow::ensure!(
+            !self.pick_unseen || self.per_label,
+            "base_search.pick_unseen: the unseen labels' controller is picked from the per-label \
+             search's; set base_search.per_label = true or pick_unseen = false"
+        );
         anyhow::ensure!(
             self.colliders.is_empty() || self.per_label,
             "base_search.colliders: a collider is chosen by the per-label search; set \
@@ -482,6 +494,79 @@ pub fn fit_label_controllers_and_collider(
     fit.env_steps = env_steps;
     fit.seconds = seconds;
     Ok((fit, name))
+}
+
+/// The controller [`pick_unseen_controller`] chose for unseen labels.
+#[derive(Clone, Debug)]
+pub struct UnseenPick {
+    /// The chosen controller.
+    pub controller: BaseController,
+    /// The training label whose searched controller it is (None: the configured one).
+    pub from_label: Option<usize>,
+    /// Training labels it holds as one controller for all of them.
+    pub held: usize,
+    /// Training labels the configured unseen controller holds so.
+    pub configured_held: usize,
+    /// Environment steps the pick took.
+    pub env_steps: u64,
+    /// Wall-clock seconds it took.
+    pub seconds: f64,
+}
+
+/// Picks the controller for the labels that `cfg`'s per-label table (`task.base_residual`, its
+/// entries in `labels`' order) was not searched for: the configured unseen controller
+/// ([`crate::env::config::BaseResidual::unseen_controller`]) and the controller of every held
+/// entry, each run on all of `labels` as one controller for all with `cfg`'s settings, physics
+/// and schedule; the one that holds the most labels wins, the configured one on a tie, else the
+/// earlier label. Chosen on the training labels only.
+pub fn pick_unseen_controller(
+    cfg: &TrainConfig,
+    labels: &[GraspLabel],
+    data: Option<&Path>,
+    threads: usize,
+) -> anyhow::Result<UnseenPick> {
+    let residual = cfg.task.base_residual.as_ref().ok_or_else(|| {
+        anyhow::anyhow!("base_search.pick_unseen: the run has no task.base_residual to serve")
+    })?;
+    let (table, configured) = match residual.unseen_controller() {
+        Some(c) => (&residual.per_label, c),
+        None => anyhow::bail!(
+            "base_search.pick_unseen: task.base_residual.unseen is nearest_held, which names no \
+             controller to pick against; set it to base or {{\"controller\": …}}"
+        ),
+    };
+    let clock = Instant::now();
+    let ctx = Episodes::new(cfg, data, threads)?;
+    let index: Vec<usize> = (0..labels.len()).collect();
+    let candidates: Vec<(Option<usize>, BaseController)> = std::iter::once((None, configured))
+        .chain(
+            table
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| b.held && b.controller != configured)
+                .map(|(k, b)| (Some(k), b.controller)),
+        )
+        .collect();
+    let mut best: Option<(usize, Option<usize>, BaseController)> = None;
+    let mut configured_held = 0;
+    for (from, c) in &candidates {
+        let held = ctx.score_set(labels, &index, &vec![*c; labels.len()])?.held;
+        if from.is_none() {
+            configured_held = held;
+        }
+        if best.is_none_or(|(h, _, _)| held > h) {
+            best = Some((held, *from, *c));
+        }
+    }
+    let (held, from_label, controller) = best.expect("the configured controller is a candidate");
+    Ok(UnseenPick {
+        controller,
+        from_label,
+        held,
+        configured_held,
+        env_steps: candidates.len() as u64 * labels.len() as u64 * ctx.steps(),
+        seconds: clock.elapsed().as_secs_f64(),
+    })
 }
 
 /// The per-label table of `labels` and their searches (in the same order): what a label-search

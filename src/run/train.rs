@@ -8,7 +8,7 @@
 
 use crate::data::labels::GraspLabel;
 use crate::data::perturb::{perturb_label, LabelPerturbation};
-use crate::env::config::MotionController;
+use crate::env::config::{MotionController, UnseenLabels};
 use crate::env::driver::{run_episodes, wrist_takes_over, Agent};
 use crate::env::grasp_env::{self, Episode};
 use crate::env::reward::RewardTerms;
@@ -30,7 +30,9 @@ use crate::run::labels::load_labels;
 use crate::run::metrics::{truncate_csv, IterationMetrics};
 use crate::run::policy::{load_policy, MOTION_POLICY_FILE};
 use crate::run::run_dir::{newest_checkpoint, RunInputs, RunLock};
-use crate::run::search::{fit_base_controller, fit_label_controllers_and_collider};
+use crate::run::search::{
+    fit_base_controller, fit_label_controllers_and_collider, pick_unseen_controller,
+};
 use crate::run::tensorboard::EventWriter;
 use crate::sim::hand_model::HandModel;
 use crate::sim::kinematics::Kinematics;
@@ -136,11 +138,32 @@ impl Trainer {
                     fit.env_steps as f64 * 1e-6,
                     fit.seconds
                 );
+                cfg.mesh_collision = collider;
+                let mut env_steps = fit.env_steps;
                 if let Some(r) = &mut cfg.task.base_residual {
                     r.per_label = fit.per_label;
                 }
-                cfg.mesh_collision = collider;
-                fit.env_steps
+                if search.pick_unseen {
+                    let pick = pick_unseen_controller(&cfg, &labels, data, threads)?;
+                    eprintln!(
+                        "unseen labels: {} holds {}/{} training labels as one controller for \
+                         all (the configured one {}), {:.2} M env steps, {:.0} s",
+                        pick.from_label
+                            .map_or("the configured controller".to_string(), |k| {
+                                format!("label {k}'s controller")
+                            }),
+                        pick.held,
+                        labels.len(),
+                        pick.configured_held,
+                        pick.env_steps as f64 * 1e-6,
+                        pick.seconds
+                    );
+                    if let Some(r) = &mut cfg.task.base_residual {
+                        r.unseen = UnseenLabels::Controller(pick.controller);
+                    }
+                    env_steps += pick.env_steps;
+                }
+                env_steps
             } else {
                 let fit = fit_base_controller(&cfg, &labels, data, threads, &search, &mut log)?;
                 if let Some(r) = &mut cfg.task.base_residual {
