@@ -275,6 +275,22 @@ fn user_objects_that_would_escape_out_or_mean_nothing_are_refused() {
     assert!(!out.exists(), "nothing written for a refused objects file");
 }
 
+/// `train-grasp` arguments of a run of the reference's recipe with no iteration (its start
+/// checkpoint only), one environment a label, then `extra`.
+fn empty_reference_run<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "train-grasp",
+        "--recipe",
+        "reference",
+        "--iterations",
+        "0",
+        "--envs-per-label",
+        "1",
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
 /// A run directory is never mixed with another run: a fresh `--out` over a run is refused
 /// (`--overwrite` starts afresh there), a second process on a run in use is refused, and
 /// `import-policy` does not write into a directory that holds files.
@@ -283,31 +299,27 @@ fn run_directories_are_not_overwritten_or_shared() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
     let r = run.to_str().unwrap();
-    fn train<'a>(extra: &[&'a str]) -> Vec<&'a str> {
-        let mut args = vec![
-            "train-grasp",
-            "--recipe",
-            "reference",
-            "--iterations",
-            "0",
-            "--envs-per-label",
-            "1",
-        ];
-        args.extend_from_slice(extra);
-        args
-    }
-    dgrasp_ok(train(&["--out", r]));
+    dgrasp_ok(empty_reference_run(&["--out", r]));
     let config = std::fs::read(run.join("config.json")).unwrap();
     refused(
-        &train(&["--out", r, "--seed", "9"]),
+        &empty_reference_run(&["--out", r, "--seed", "9"]),
         &["--resume", "--overwrite"],
     );
     assert_eq!(std::fs::read(run.join("config.json")).unwrap(), config);
-    dgrasp_ok(train(&["--out", r, "--seed", "9", "--overwrite"]));
+    dgrasp_ok(empty_reference_run(&[
+        "--out",
+        r,
+        "--seed",
+        "9",
+        "--overwrite",
+    ]));
     assert_ne!(std::fs::read(run.join("config.json")).unwrap(), config);
     // Files that are not a run's are never removed.
     std::fs::write(run.join("notes.txt"), "mine").unwrap();
-    refused(&train(&["--out", r, "--overwrite"]), &["notes.txt"]);
+    refused(
+        &empty_reference_run(&["--out", r, "--overwrite"]),
+        &["notes.txt"],
+    );
     assert!(run.join("notes.txt").exists());
     std::fs::remove_file(run.join("notes.txt")).unwrap();
     // Another process holds the run: resuming it is refused.
@@ -946,17 +958,7 @@ fn causes_of_non_finite_actions_are_named_where_they_enter() {
     );
     // A checkpoint whose learning rate is 1e30 is not resumed.
     let run = tmp.path().join("run");
-    dgrasp_ok([
-        "train-grasp",
-        "--recipe",
-        "reference",
-        "--iterations",
-        "0",
-        "--envs-per-label",
-        "1",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    dgrasp_ok(empty_reference_run(&["--out", run.to_str().unwrap()]));
     for name in ["iter_00000.json", "latest.json"] {
         let ck = run.join("checkpoints").join(name);
         let mut c: serde_json::Value =

@@ -150,19 +150,23 @@ fn the_label_search_run_serves_what_its_search_found() {
     // A primitive object is searched once, with the run's own collider.
     assert_eq!(log.matches("collider ").count(), 1, "{log}");
     assert!(log.contains("collider hull:"), "{log}");
-    dgrasp_ok([
-        "eval",
-        "--policy",
-        run.to_str().unwrap(),
-        "--labels",
-        demo,
-        "--object",
-        "102",
-        "--threads",
-        "2",
-        "--json",
-        eval.to_str().unwrap(),
-    ]);
+    // The stability test of the policy in `policy` on the demo labels of object 102, as JSON.
+    let eval_demo = |policy: &std::path::Path, json: &std::path::Path| {
+        dgrasp_ok([
+            "eval",
+            "--policy",
+            policy.to_str().unwrap(),
+            "--labels",
+            demo,
+            "--object",
+            "102",
+            "--threads",
+            "2",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+    };
+    eval_demo(&run, &eval);
     let read = |p: &std::path::Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
@@ -199,10 +203,8 @@ fn the_label_search_run_serves_what_its_search_found() {
     type Controller = dgrasp::env::base_controller::BaseController;
     let controller =
         |v: &serde_json::Value| -> Controller { serde_json::from_value(v.clone()).unwrap() };
-    let preset = read(std::path::Path::new(
-        "configs/train-grasp-label-search.json",
-    ));
-    let configured = controller(&preset["task"]["base_residual"]["unseen"]["controller"]);
+    let preset = dgrasp::run::config::Recipe::LabelSearch.config().unwrap();
+    let (_, configured) = preset.unseen_pick_start().unwrap();
     let picked = &cfg["task"]["base_residual"]["unseen"]["controller"];
     let held_controllers: Vec<Controller> = served
         .iter()
@@ -238,19 +240,7 @@ fn the_label_search_run_serves_what_its_search_found() {
     }
     std::fs::write(every.join("config.json"), every_cfg.to_string()).unwrap();
     let every_eval = tmp.path().join("every.json");
-    dgrasp_ok([
-        "eval",
-        "--policy",
-        every.to_str().unwrap(),
-        "--labels",
-        demo,
-        "--object",
-        "102",
-        "--threads",
-        "2",
-        "--json",
-        every_eval.to_str().unwrap(),
-    ]);
+    eval_demo(&every, &every_eval);
     let every_held = held(&read(&every_eval), "per_label", "success");
     assert_eq!(
         every_held.iter().filter(|&&h| h).count(),

@@ -4,7 +4,8 @@
 
 use crate::data::mesh::MeshCollision;
 use crate::data::perturb::LabelPerturbation;
-use crate::env::config::GraspTaskConfig;
+use crate::env::base_controller::BaseController;
+use crate::env::config::{GraspTaskConfig, LabelBase};
 use crate::eval::grasp_test::StabilityProtocol;
 use crate::io::json::read_json;
 use crate::rl::ppo_config::PpoConfig;
@@ -182,17 +183,27 @@ impl TrainConfig {
             "base_search.generations: the search fits task.base_residual.base; set \
              task.base_residual (or base_search.generations = 0)"
         );
-        anyhow::ensure!(
-            !self.base_search.pick_unseen
-                || self
-                    .task
-                    .base_residual
-                    .as_ref()
-                    .is_some_and(|r| r.unseen_controller().is_some()),
-            "base_search.pick_unseen: picks a controller against task.base_residual.unseen's; \
-             set unseen to base or {{\"controller\": …}} (nearest_held names none)"
-        );
+        if self.base_search.pick_unseen {
+            self.unseen_pick_start()?;
+        }
         Ok(())
+    }
+
+    /// What `base_search.pick_unseen` picks against: the per-label table of
+    /// `task.base_residual` and the controller its `unseen` rule names; an error naming the key
+    /// when there is no residual or the rule (`nearest_held`) names no controller.
+    pub fn unseen_pick_start(&self) -> anyhow::Result<(&[LabelBase], BaseController)> {
+        self.task
+            .base_residual
+            .as_ref()
+            .and_then(|r| Some((r.per_label.as_slice(), r.unseen_controller()?)))
+            .ok_or_else(|| {
+                anyhow::anyhow!(
+                    "base_search.pick_unseen: picks a controller against \
+                     task.base_residual.unseen's; set task.base_residual with unseen base or \
+                     {{\"controller\": …}} (nearest_held names none)"
+                )
+            })
     }
 
     /// The stability test's schedule for this config's episode and physics step. The test holds

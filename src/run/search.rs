@@ -515,7 +515,7 @@ pub struct UnseenPick {
 
 /// Picks the controller for the labels that `cfg`'s per-label table (`task.base_residual`, its
 /// entries in `labels`' order) was not searched for: the configured unseen controller
-/// ([`crate::env::config::BaseResidual::unseen_controller`]) and the controller of every held
+/// ([`TrainConfig::unseen_pick_start`]) and the controller of every held
 /// entry, each run on all of `labels` as one controller for all with `cfg`'s settings, physics
 /// and schedule; the one that holds the most labels wins, the configured one on a tie, else the
 /// earlier label. Chosen on the training labels only.
@@ -525,16 +525,7 @@ pub fn pick_unseen_controller(
     data: Option<&Path>,
     threads: usize,
 ) -> anyhow::Result<UnseenPick> {
-    let residual = cfg.task.base_residual.as_ref().ok_or_else(|| {
-        anyhow::anyhow!("base_search.pick_unseen: the run has no task.base_residual to serve")
-    })?;
-    let (table, configured) = match residual.unseen_controller() {
-        Some(c) => (&residual.per_label, c),
-        None => anyhow::bail!(
-            "base_search.pick_unseen: task.base_residual.unseen is nearest_held, which names no \
-             controller to pick against; set it to base or {{\"controller\": …}}"
-        ),
-    };
+    let (table, configured) = cfg.unseen_pick_start()?;
     let clock = Instant::now();
     let ctx = Episodes::new(cfg, data, threads)?;
     let index: Vec<usize> = (0..labels.len()).collect();
